@@ -1,0 +1,277 @@
+"""Instance and its parts (frozen dataclasses); JSON load / save; validation with clear errors.
+
+The JSON format is documented in docs/instance-format.md and its JSON Schema ships as
+etruck_opt/schema/instance.schema.json. Structure is checked by the schema, meaning (nodes
+that exist, matrices that are square and finite, battery bounds, reachable stops) here.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from .charging import ChargingCurve
+from .errors import InstanceError
+from .network import Network, load_network_ref, network_from_json
+from .uncertainty import EnergyNoise, TravelNoise, Uncertainty, UnloadingNoise
+from .util import atomic_write_text
+
+SCHEMA_PATH = Path(__file__).with_name("schema") / "instance.schema.json"
+FORMAT = "etruck-opt/instance"
+
+
+@dataclass(frozen=True)
+class Charger:
+    node: str
+    ports: int
+    curve: ChargingCurve
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Truck:
+    id: str
+    battery_kwh: float
+    min_energy_kwh: float
+    initial_energy_kwh: float
+    start: str
+    deliveries: tuple[str, ...]
+    order: str = "sequential"
+    end: str | None = None
+    max_duration_h: float | None = None
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    time: float = 1.0
+    delivery: float = 500.0
+    failure: float = -1000.0
+
+
+@dataclass(frozen=True)
+class DecisionSettings:
+    alpha: float = 1.2
+    charge_durations_h: tuple[float, ...] = tuple(float(h) for h in range(1, 13))
+    k_chg: int = 5
+    detour_metric: str = "energy"
+    require_reachable_charger: bool = True
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    max_time_h: float = 200.0
+    max_steps: int | None = None
+
+
+@dataclass(frozen=True)
+class Instance:
+    """Everything known before the day starts. Immutable; use `dataclasses.replace` to vary."""
+
+    name: str
+    network: Network
+    chargers: tuple[Charger, ...]
+    trucks: tuple[Truck, ...]
+    unloading_h: float = 0.2
+    unloading_h_by_node: tuple[tuple[str, float], ...] = ()
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    decision: DecisionSettings = field(default_factory=DecisionSettings)
+    network_path: str | None = None  # absolute path when the network is referenced, not embedded
+    deliveries_pool: tuple[str, ...] = ()
+    fleet: tuple[tuple[str, Any], ...] = ()
+
+    @cached_property
+    def charger_index(self) -> dict[str, int]:
+        return {c.node: k for k, c in enumerate(self.chargers)}
+
+    def unloading_time_h(self, node: str) -> float:
+        return dict(self.unloading_h_by_node).get(node, self.unloading_h)
+
+    @property
+    def max_stops(self) -> int:
+        return max((len(t.deliveries) for t in self.trucks), default=0)
+
+    @property
+    def max_steps(self) -> int:
+        if self.decision.max_steps is not None:
+            return self.decision.max_steps
+        return int(math.ceil(len(self.trucks) * max(self.max_stops, 1) * 7.5))
+
+    def deterministic(self) -> "Instance":
+        """The same instance with noise switched off."""
+        return dataclasses.replace(self, uncertainty=dataclasses.replace(self.uncertainty, enabled=False))
+
+
+# ---------------------------------------------------------------- JSON -> Instance
+
+def load_instance(path: str | os.PathLike) -> Instance:
+    """Read, validate and build an instance; raises InstanceError naming file, field and reason."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InstanceError(path, "(file)", exc.strerror or str(exc)) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InstanceError(path, "(file)", f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    return instance_from_json(data, path)
+
+
+def instance_from_json(data: Any, source: str | os.PathLike = "<instance>") -> Instance:
+    source = Path(source)
+    check_schema(data, source)
+    net_json = data["network"]
+    if "path" in net_json:
+        ref = Path(net_json["path"])
+        if not ref.is_absolute():
+            ref = source.resolve().parent / ref
+        network = load_network_ref(ref, source)
+        network_path: str | None = str(ref.resolve())
+    else:
+        network = network_from_json(net_json, source, "network")
+        network_path = None
+    unc = data.get("uncertainty", {})
+    dec = data.get("decision", {})
+    inst = Instance(
+        name=data.get("name", source.stem),
+        network=network,
+        chargers=tuple(_charger(c) for c in data["chargers"]),
+        trucks=tuple(_truck(t) for t in data["trucks"]),
+        unloading_h=float(data.get("unloading_h", 0.2)),
+        unloading_h_by_node=tuple((str(k), float(v)) for k, v in data.get("unloading_h_by_node", {}).items()),
+        uncertainty=Uncertainty(
+            enabled=unc.get("enabled", True),
+            travel=_sub(TravelNoise, unc.get("travel", {})),
+            energy=_sub(EnergyNoise, unc.get("energy", {})),
+            unloading=_sub(UnloadingNoise, unc.get("unloading", {})),
+        ),
+        decision=_decision(dec),
+        network_path=network_path,
+        deliveries_pool=tuple(data.get("deliveries_pool", ())),
+        fleet=tuple(sorted(data.get("fleet", {}).items())),
+    )
+    from .validate import check_semantics  # local: validate imports this module's types
+
+    check_semantics(inst, source)
+    return inst
+
+
+def _tuplify(v: Any) -> Any:
+    if isinstance(v, list):
+        return tuple(_tuplify(x) for x in v)
+    return v
+
+
+def _sub(cls: type, d: dict) -> Any:
+    return cls(**{k: _tuplify(v) for k, v in d.items()})
+
+
+def _curve(c: dict) -> ChargingCurve:
+    kind = c["type"]
+    if kind == "cccv":
+        return ChargingCurve("cccv", peak_kw=float(c.get("peak_kw", 50.0)), floor_kw=float(c.get("floor_kw", 25.0)),
+                             efficiency=float(c.get("efficiency", 0.85)))
+    if kind == "linear":
+        return ChargingCurve("linear", power_kw=float(c.get("power_kw", 50.0)), efficiency=float(c.get("efficiency", 1.0)))
+    return ChargingCurve("piecewise_linear", breakpoints=tuple((float(t), float(b)) for t, b in c.get("breakpoints", [])))
+
+
+def _charger(c: dict) -> Charger:
+    return Charger(node=c["node"], ports=int(c["ports"]), curve=_curve(c["curve"]), name=c.get("name", ""))
+
+
+def _truck(t: dict) -> Truck:
+    cap = float(t["battery_kwh"])
+    return Truck(
+        id=t["id"], battery_kwh=cap,
+        min_energy_kwh=float(t.get("min_energy_kwh", 0.05 * cap)),
+        initial_energy_kwh=float(t.get("initial_energy_kwh", cap)),
+        start=t["start"], deliveries=tuple(t["deliveries"]), order=t.get("order", "sequential"),
+        end=t.get("end"), max_duration_h=t.get("max_duration_h"),
+    )
+
+
+def _decision(d: dict) -> DecisionSettings:
+    kw = {k: _tuplify(v) for k, v in d.items() if k != "reward"}
+    if "charge_durations_h" in kw:
+        kw["charge_durations_h"] = tuple(float(h) for h in kw["charge_durations_h"])
+    return DecisionSettings(reward=_sub(RewardWeights, d.get("reward", {})), **kw)
+
+
+def check_schema(data: Any, source: Path) -> None:
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(_schema())
+    error = jsonschema.exceptions.best_match(validator.iter_errors(data))
+    if error is not None:
+        raise InstanceError(source, _field(error.absolute_path), _reason(error)) from None
+
+
+def _schema() -> dict:
+    global _SCHEMA
+    if _SCHEMA is None:
+        _SCHEMA = json.loads(SCHEMA_PATH.read_text())
+    return _SCHEMA
+
+
+_SCHEMA: dict | None = None
+
+
+def _field(path: Any) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "(top level)"
+
+
+def _reason(error: Any) -> str:
+    msg = error.message
+    if len(msg) > 160:
+        msg = msg[:157] + "..."
+    if error.validator == "oneOf" and list(error.absolute_path) == ["network"]:
+        return "must be {\"path\": ...} or an embedded network with nodes, travel_time_h and energy_kwh"
+    return msg
+
+
+# ---------------------------------------------------------------- Instance -> JSON
+
+def instance_to_json(inst: Instance, out_dir: str | os.PathLike | None = None) -> dict:
+    """The JSON object of an instance; a referenced network stays a path relative to out_dir."""
+    if inst.network_path is not None:
+        ref = inst.network_path
+        if out_dir is not None:
+            ref = os.path.relpath(inst.network_path, Path(out_dir).resolve())
+        network: dict = {"path": ref}
+    else:
+        network = inst.network.to_json()
+    d = inst.decision
+    return {
+        "format": FORMAT, "version": 1, "name": inst.name, "network": network,
+        "chargers": [{"node": c.node, "ports": c.ports, "curve": c.curve.to_json(), **({"name": c.name} if c.name else {})}
+                     for c in inst.chargers],
+        "trucks": [{"id": t.id, "battery_kwh": t.battery_kwh, "min_energy_kwh": t.min_energy_kwh,
+                    "initial_energy_kwh": t.initial_energy_kwh, "start": t.start, "deliveries": list(t.deliveries),
+                    "order": t.order, "end": t.end, "max_duration_h": t.max_duration_h} for t in inst.trucks],
+        "unloading_h": inst.unloading_h,
+        "unloading_h_by_node": dict(inst.unloading_h_by_node),
+        "uncertainty": _plain(dataclasses.asdict(inst.uncertainty)),
+        "decision": _plain(dataclasses.asdict(d)),
+        **({"deliveries_pool": list(inst.deliveries_pool)} if inst.deliveries_pool else {}),
+        **({"fleet": dict(inst.fleet)} if inst.fleet else {}),
+    }
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    return v
+
+
+def save_instance(inst: Instance, path: str | os.PathLike) -> None:
+    """Write the instance as JSON atomically (temp file + rename)."""
+    path = Path(path)
+    atomic_write_text(path, json.dumps(instance_to_json(inst, path.parent), indent=1) + "\n")

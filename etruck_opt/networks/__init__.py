@@ -1,0 +1,1 @@
+"""Transportation networks: the synthetic generator and the California reader."""

@@ -1,0 +1,63 @@
+"""The paper's fleet heuristic (PAPER_FACTS.md), queue-blind by design.
+
+Go to the next delivery if the battery covers it plus reaching the nearest charger afterwards
+(just the delivery if it is the last stop); else, at a charger, charge for the smallest listed
+duration covering 1.05 × the shortfall at an assumed linear 42.5 kW; else drive to the reachable
+charger that minimises that required charging time. Energies are conservative (× α).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from ..sim.actions import CHARGE, NAV_CHARGER
+from .base import Decision
+
+ASSUMED_KW = 42.5
+
+
+class FleetHeuristic:
+    name = "heuristic"
+
+    def reset(self, sim: Any, seed: int) -> None:
+        pass
+
+    def act(self, decision: Decision) -> int:
+        sim, i, acts = decision.sim, decision.truck, decision.actions
+        sp = sim.space
+        st = sim._static
+        alpha = sim.alpha
+        n = sim.node[i]
+        avail = sim.energy[i] - sim.bmin[i]
+        rem = sim.remaining[i]
+        if sim.flexible[i] and rem:
+            d = min(rem, key=sim.tau[n].__getitem__)
+        else:
+            d = rem[0] if rem else sim.end_node[i]
+        last = len(rem) <= 1 and (sim.end_node[i] < 0 or not rem)
+
+        def need_from(u: int) -> float:
+            return alpha * sim.en[u][d] + (0.0 if last else alpha * st.min_charger_energy[d])
+
+        goal = (sp.n_chargers + sim.stops[i].index(d)) if rem else sp.end_action
+        need = need_from(n)
+        if need < avail and goal in acts:
+            return goal
+        charges = [a for a in acts if sp.kind(a) == CHARGE]
+        if charges:
+            hours = 1.05 * (need - avail) / ASSUMED_KW
+            for a in charges:
+                if sp.durations[a - sp.charge0] >= hours:
+                    return a
+            return charges[-1]
+        best, best_key = None, None
+        for a in acts:
+            if sp.kind(a) != NAV_CHARGER:
+                continue
+            c = sim.charger_node[a]
+            shortfall = need_from(c) - (avail - alpha * sim.en[n][c])
+            key = (max(0.0, shortfall) / ASSUMED_KW, sim.tau[n][c])
+            if best_key is None or key < best_key:
+                best, best_key = a, key
+        if best is not None:
+            return best
+        return goal if goal in acts else acts[0]
