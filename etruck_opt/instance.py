@@ -17,7 +17,7 @@ from typing import Any
 
 from .charging import ChargingCurve
 from .errors import InstanceError
-from .network import Network, load_network_ref, network_from_json
+from .network import Network, load_network_ref, network_from_json, synthetic
 from .uncertainty import EnergyNoise, TravelNoise, Uncertainty, UnloadingNoise
 from .util import atomic_write_text
 
@@ -77,7 +77,7 @@ class Instance:
     unloading_h_by_node: tuple[tuple[str, float], ...] = ()
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
     decision: DecisionSettings = field(default_factory=DecisionSettings)
-    network_path: str | None = None  # absolute path when the network is referenced, not embedded
+    network_path: str | None = None  # absolute path (or "synthetic:SEED") when referenced, not embedded
     deliveries_pool: tuple[str, ...] = ()
     fleet: tuple[tuple[str, Any], ...] = ()
 
@@ -123,12 +123,16 @@ def instance_from_json(data: Any, source: str | os.PathLike = "<instance>") -> I
     source = Path(source)
     check_schema(data, source)
     net_json = data["network"]
-    if "path" in net_json:
+    network_path: str | None
+    if "synthetic" in net_json:
+        network = synthetic(int(net_json["synthetic"].get("seed", 0)))
+        network_path = f"synthetic:{int(net_json['synthetic'].get('seed', 0))}"
+    elif "path" in net_json:
         ref = Path(net_json["path"])
         if not ref.is_absolute():
             ref = source.resolve().parent / ref
         network = load_network_ref(ref, source)
-        network_path: str | None = str(ref.resolve())
+        network_path = str(ref.resolve())
     else:
         network = network_from_json(net_json, source, "network")
         network_path = None
@@ -239,11 +243,13 @@ def _reason(error: Any) -> str:
 
 def instance_to_json(inst: Instance, out_dir: str | os.PathLike | None = None) -> dict:
     """The JSON object of an instance; a referenced network stays a path relative to out_dir."""
-    if inst.network_path is not None:
+    if inst.network_path is not None and inst.network_path.startswith("synthetic:"):
+        network: dict = {"synthetic": {"seed": int(inst.network_path.split(":")[1])}}
+    elif inst.network_path is not None:
         ref = inst.network_path
         if out_dir is not None:
             ref = os.path.relpath(inst.network_path, Path(out_dir).resolve())
-        network: dict = {"path": ref}
+        network = {"path": ref}
     else:
         network = inst.network.to_json()
     d = inst.decision

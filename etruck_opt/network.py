@@ -151,3 +151,27 @@ def load_network_ref(path: str | os.PathLike, source: Any = None) -> Network:
     net = network_from_json(d, path, "network")
     _CACHE[key] = net
     return net
+
+
+def synthetic(seed: int = 0) -> Network:
+    """The generated synthetic network of this seed (cached per process)."""
+    key = (f"synthetic:{seed}", 0.0)
+    if key not in _CACHE:
+        from .networks.synthetic import synthetic_network
+
+        _CACHE[key] = network_from_json(synthetic_network(seed), f"synthetic:{seed}", "network")
+    return _CACHE[key]
+
+
+def resolve_network(spec: str) -> tuple[Network, str]:
+    """A `--network` argument: 'synthetic[:SEED]', a California-format directory or a network JSON
+    file. Returns the network and its reference (as stored in Instance.network_path)."""
+    if spec == "synthetic" or spec.startswith("synthetic:"):
+        seed_text = spec.partition(":")[2] or "0"
+        if not seed_text.isdigit():
+            raise InstanceError("--network", "network", f"{spec!r}: the seed after 'synthetic:' must be an integer")
+        return synthetic(int(seed_text)), f"synthetic:{int(seed_text)}"
+    path = Path(spec)
+    if not path.exists():
+        raise InstanceError(spec, "--network", "no such file or directory (expected synthetic, a DIR or a FILE)")
+    return load_network_ref(path, spec), str(path.resolve())

@@ -124,13 +124,40 @@ class Simulator:
         i = self.active
         if action not in self.feasible:
             raise ValueError(f"action {action} is not feasible for truck {i} (feasible: {self.feasible})")
-        self.steps += 1
-        self.reward_acc = 0.0
         sp = self.space
         if action >= sp.charge0:
-            self._start_charge(i, sp.durations[action - sp.charge0])
-        else:
-            self._depart(i, sp.target_node(self, i, action))
+            return self._apply(lambda j: self._start_charge(j, sp.durations[action - sp.charge0]))
+        return self._apply(lambda j: self._depart(j, sp.target_node(self, j, action)))
+
+    def step_charge(self, hours: float) -> float:
+        """Charge the active truck for any positive duration (planners' continuous charging).
+        Allowed exactly when the discrete charge actions are feasible."""
+        if self.done or not any(a >= self.space.charge0 for a in self.feasible):
+            raise ValueError("charging is not feasible for the active truck now")
+        if not hours > 0.0:
+            raise ValueError("charge duration must be > 0")
+        return self._apply(lambda i: self._start_charge(i, float(hours)))
+
+    def step_drive(self, node: int) -> float:
+        """Drive the active truck to any node (bypassing the k_chg screening) if α·e < b − b_min."""
+        if self.done:
+            raise RuntimeError("episode is over; call reset()")
+        i = self.active
+        n = self.node[i]
+        if node == n or not self.alpha * self.en[n][node] < self.energy[i] - self.bmin[i]:
+            raise ValueError(f"driving truck {i} to node {node} is not feasible now")
+        return self._apply(lambda j: self._depart(j, node))
+
+    def step_invalid(self, reason: str = "infeasible action chosen") -> float:
+        """The active truck chose an infeasible action (unmasked RL): it fails, with the penalty."""
+        if self.done:
+            raise RuntimeError("episode is over; call reset()")
+        return self._apply(lambda j: self._fail(j, reason))
+
+    def _apply(self, do) -> float:
+        self.steps += 1
+        self.reward_acc = 0.0
+        do(self.active)
         if self.steps >= self.max_steps:
             self._truncate(self.t)
         else:

@@ -18,7 +18,10 @@ def run_episode(sim: Simulator, policy: Any, seed: int) -> EpisodeMetrics:
         t0 = time.perf_counter()
         a = policy.act(Decision(sim))
         spent += time.perf_counter() - t0
-        sim.step(a)
+        if isinstance(a, tuple):  # planners: ("charge", hours) or ("drive", node_index)
+            (sim.step_charge if a[0] == "charge" else sim.step_drive)(a[1])
+        else:
+            sim.step(a)
     deviations = int(getattr(policy, "deviations", 0))
     m = sim.metrics(spent)
     if deviations:
