@@ -97,6 +97,7 @@ class Simulator:
         self.heap: list = []
         self.seq = 0
         self.steps = 0
+        self.events = 0
         self.reward_acc = 0.0
         self.total_reward = 0.0
         self.truncated = False
@@ -229,6 +230,7 @@ class Simulator:
                 self._truncate(self.max_time)
                 return
             heapq.heappop(heap)
+            self.events += 1
             self.t = t
             if kind == _DECIDE:
                 self._collect(i)
