@@ -48,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     except (InstanceError, SolverError) as exc:
         sys.stderr.write(f"{exc}\n")
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # e.g. `etruck simulate --json | head`
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         sys.stderr.write("etruck: interrupted\n")
         return 130
