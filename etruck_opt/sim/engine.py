@@ -116,6 +116,7 @@ class Simulator:
             else:
                 self._push(0.0, _DECIDE, i)
         self._advance()
+        self.total_reward = self.reward_acc  # failures before the first decision count too
 
     def step(self, action: int) -> float:
         """Apply `action` for the active truck, advance to the next decision; returns the reward
