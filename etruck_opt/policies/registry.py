@@ -24,9 +24,11 @@ def _builtin() -> None:
         return
     from .heuristic import FleetHeuristic
     from .random_feasible import RandomFeasible
+    from .tour import TourHeuristic
 
     register_policy("heuristic", lambda inst, arg, seed: FleetHeuristic())
     register_policy("random", lambda inst, arg, seed: RandomFeasible(seed))
+    register_policy("nn2opt-tour", lambda inst, arg, seed: TourHeuristic())
     try:
         from .. import extensions  # noqa: F401  (planners and learned policies register themselves)
     except ImportError:
