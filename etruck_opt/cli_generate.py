@@ -8,6 +8,17 @@ import sys
 from .errors import InstanceError
 
 
+def nonneg_int(text: str) -> int:
+    """argparse type: an integer ≥ 0 (seeds, counts)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be ≥ 0")
+    return v
+
+
 def add_generate(sub) -> None:
     p = sub.add_parser("generate", help="draw an instance with the paper's generator")
     p.add_argument("--network", default="synthetic", help="synthetic[:SEED] | DIR (California format) | FILE")
@@ -15,7 +26,7 @@ def add_generate(sub) -> None:
     p.add_argument("--trucks", type=int)
     p.add_argument("--stops", type=int)
     p.add_argument("--mode", choices=["sequential", "flexible"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=nonneg_int, default=0)
     p.add_argument("--deterministic", action="store_true", help="switch the uncertainty off in the instance")
     p.add_argument("-o", "--output", required=True)
     p.set_defaults(run=run_generate)

@@ -10,6 +10,7 @@ import statistics
 import sys
 from typing import Any, Callable, Iterator
 
+from .cli_generate import nonneg_int
 from .errors import InstanceError
 from .sim.metrics import METRICS
 
@@ -21,7 +22,7 @@ def add_simulate(sub) -> None:
     p.add_argument("file", nargs="?", help="instance file (or use --setting to draw one per scenario)")
     p.add_argument("--policy", default="heuristic", help="heuristic | random | PLAN.json | path.py:Class | …")
     p.add_argument("--scenarios", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0, help="first scenario seed (scenario s uses seed + s)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="first scenario seed (scenario s uses seed + s)")
     p.add_argument("--setting", help="draw a fresh instance per scenario (paper protocol), e.g. 10T3S")
     p.add_argument("--network", default="synthetic", help="with --setting: synthetic[:SEED] | DIR | FILE")
     p.add_argument("--mode", choices=["sequential", "flexible"])

@@ -199,18 +199,35 @@ def _truck(t: dict) -> Truck:
 
 def _decision(d: dict) -> DecisionSettings:
     kw = {k: _tuplify(v) for k, v in d.items() if k != "reward"}
+    for key in ("k_chg", "max_steps"):  # JSON Schema's "integer" admits 2.0
+        if kw.get(key) is not None:
+            kw[key] = int(kw[key])
     if "charge_durations_h" in kw:
         kw["charge_durations_h"] = tuple(float(h) for h in kw["charge_durations_h"])
     return DecisionSettings(reward=_sub(RewardWeights, d.get("reward", {})), **kw)
 
 
-def check_schema(data: Any, source: Path) -> None:
+def check_schema(data: Any, source: Path, definition: str | None = None) -> None:
+    """Validate against the shipped schema (or one of its $defs, e.g. 'network')."""
     import jsonschema
 
-    validator = jsonschema.Draft202012Validator(_schema())
+    if definition is None:
+        schema = _schema()
+    else:  # matrices are checked (faster, with their own messages) by network_from_json
+        defs = dict(_schema()["$defs"])
+        node = json.loads(json.dumps(defs[definition]))
+        for key in ("travel_time_h", "energy_kwh", "distance_km"):
+            if key in node.get("properties", {}):
+                node["properties"][key] = {"type": "array"}
+        defs[definition] = node
+        schema = {"$defs": defs, "$ref": f"#/$defs/{definition}"}
+    validator = jsonschema.Draft202012Validator(schema)
     error = jsonschema.exceptions.best_match(validator.iter_errors(data))
     if error is not None:
-        raise InstanceError(source, _field(error.absolute_path), _reason(error)) from None
+        field = _field(error.absolute_path)
+        if definition is not None:
+            field = definition if field == "(top level)" else f"{definition}.{field}"
+        raise InstanceError(source, field, _reason(error)) from None
 
 
 def _schema() -> dict:

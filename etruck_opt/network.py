@@ -69,8 +69,6 @@ def _matrix(rows: Any, n: int, source: Any, field: str) -> np.ndarray:
         a = np.array([[np.nan if x is None else x for x in r] for r in rows], dtype=float)
     except (TypeError, ValueError):
         raise InstanceError(source, field, "entries must be numbers or null") from None
-    missing = np.isnan(np.array([[x is None for x in r] for r in rows]) * 0.0 + 0.0)  # shape only
-    del missing
     if np.isinf(a).any():
         i, j = map(int, np.argwhere(np.isinf(a))[0])
         raise InstanceError(source, f"{field}[{i}][{j}]", "is infinite")
@@ -148,6 +146,9 @@ def load_network_ref(path: str | os.PathLike, source: Any = None) -> Network:
             d = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise InstanceError(path, "(file)", f"not a readable network JSON file ({exc})") from None
+        from .instance import check_schema
+
+        check_schema(d, path, "network")
     net = network_from_json(d, path, "network")
     _CACHE[key] = net
     return net

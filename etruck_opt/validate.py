@@ -69,6 +69,12 @@ def check_semantics(inst: Any, source: Any) -> None:
                       ("uncertainty.unloading.clip", u.unloading.clip)):
         if not 0.0 <= a <= b:
             raise InstanceError(source, f, "must be [low, high] with 0 ≤ low ≤ high")
+    for k, (a, b) in enumerate(u.travel.rush_windows_h):
+        if not 0.0 <= a <= b <= 24.0:
+            raise InstanceError(source, f"uncertainty.travel.rush_windows_h[{k}]", "must be [start, end] hours of day with 0 ≤ start ≤ end ≤ 24")
+    a, b = u.unloading.business_hours_h
+    if not 0.0 <= a <= b <= 24.0:
+        raise InstanceError(source, "uncertainty.unloading.business_hours_h", "must be [start, end] hours of day with 0 ≤ start ≤ end ≤ 24")
     if not u.travel.clip[0] <= 1.0 <= u.travel.clip[1]:
         raise InstanceError(source, "uncertainty.travel.clip", "must contain 1 (the nominal time)")
 
@@ -92,6 +98,8 @@ def _check_curve(c: Any, source: Any, f: str) -> None:
     if c.kind != "piecewise_linear":
         return
     pts = c.breakpoints
+    if len(pts) < 2:
+        raise InstanceError(source, f"{f}.breakpoints", "a piecewise_linear curve needs at least two breakpoints")
     if pts[0] != (0.0, 0.0):
         raise InstanceError(source, f"{f}.breakpoints", "must start at [0, 0] (empty battery at time 0)")
     slopes = []

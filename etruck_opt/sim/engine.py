@@ -160,7 +160,7 @@ class Simulator:
         self.steps += 1
         self.reward_acc = 0.0
         do(self.active)
-        if self.steps >= self.max_steps:
+        if self.steps >= self.max_steps and any(s < DONE for s in self.status):
             self._truncate(self.t)
         else:
             self._advance()
@@ -247,6 +247,7 @@ class Simulator:
                 self._on_arrive(i)
             elif kind == _UNLOADED:
                 self.unloading_h[i] += t - self.act_start[i]
+                self.status[i] = PENDING
                 self.done_count[i] += 1
                 self.reward_acc += self.w_del
                 if self.tracing:
@@ -257,6 +258,7 @@ class Simulator:
                     self._push(t, _DECIDE, i)
             elif kind == _CHARGED:
                 self.charging_h[i] += t - self.act_start[i]
+                self.status[i] = PENDING
                 self.energy[i] = self.new_energy[i]
                 self.sessions[i] += 1
                 self.just_charged[i] = True
@@ -275,6 +277,7 @@ class Simulator:
         t = self.t
         v = self.target[i]
         self.routing_h[i] += t - self.act_start[i]
+        self.status[i] = PENDING
         self.node[i] = v
         self.energy[i] = self.new_energy[i]
         if self.tracing:
@@ -293,10 +296,10 @@ class Simulator:
             self._push(t + u, _UNLOADED, i)
             return
         k = self.charger_at[v]
-        if k >= 0:
-            self._arrive_at_charger(i, k)
-        elif not rem and v == self.end_node[i]:
+        if not rem and v == self.end_node[i]:
             self._terminate(i, DONE)
+        elif k >= 0:
+            self._arrive_at_charger(i, k)
         else:
             self._push(t, _DECIDE, i)
 
@@ -319,6 +322,7 @@ class Simulator:
         if q:
             j = q.popleft()
             self.port[j] = k
+            self.status[j] = PENDING
             self.waiting_h[j] += self.t - self.wait_since[j]
             self._push(self.t, _DECIDE, j)
         else:
