@@ -1,0 +1,181 @@
+"""Regenerate the paper's three result tables on the California network with our methods.
+
+    python benchmarks/paper_tables.py -o paper_tables.md [--methods heuristic,random] [--scenarios 200]
+        [--scenarios-1t20s 100] [--settings 1T3S,5T3S,10T3S,30T3S,50T3S,100T3S] [--workers 2]
+        [--backend processes|ray] [--network DIR] [--results-dir DIR] [--reference milp]
+
+Tables (markdown, each with the paper's published figures beside ours, from PAPER_FACTS.md):
+  1. 10T3S in detail over `--scenarios` scenarios (mean ± std of every metric),
+  2. the fleet scales: normalized reward (success %) for each setting, plus the win ratio,
+  3. 1T20S (one truck, 20 deliveries, flexible order) over `--scenarios-1t20s` scenarios.
+Methods default to every registered policy; a method that cannot run a table (e.g. a single-truck
+tour planner on a fleet) is listed as not applicable with its error. Results are kept as parquet in
+`--results-dir` (default: beside the output), so a rerun resumes instead of starting again.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from etruck_opt.errors import InstanceError, SolverError
+from etruck_opt.evaluate import evaluate
+from etruck_opt.policies.registry import policy_names
+from etruck_opt.report import metric_table, render, settings_table, win_table
+
+DEFAULT_NETWORK = Path(__file__).resolve().parents[2] / "shared" / "data" / "california"
+PAPER_ORDER = ("milp", "milp-replan", "ortools", "heuristic", "nn2opt", "ppo", "maskppo", "graphppo", "random")
+PAPER_COLUMNS = ("Math. Opt.", "Heuristic", "PPO", "MaskPPO", "GraphPPO")
+FLEET_SETTINGS = ("1T3S", "5T3S", "10T3S", "30T3S", "50T3S", "100T3S")
+
+# The paper's published figures (PAPER_FACTS.md), in the order of PAPER_COLUMNS.
+PAPER_10T3S = {
+    "reward": ("14582 ± 583", "11718 ± 2245", "1244 ± 2205", "14404 ± 721", "14574 ± 568"),
+    "success": ("95.5", "16.5", "0.0", "87.5", "95.0"),
+    "soc_at_finish": ("36.0", "14.6", "27.0", "50.1", "14.2"),
+    "deliveries": ("29.9", "27.4", "19.4", "29.7", "29.9"),
+    "charging_sessions": ("13.5", "9.2", "0.0", "11.4", "13.5"),
+    "charging_time_h": ("63.1", "28.4", "0.0", "87.8", "48.6"),
+    "waiting_time_h": ("4.3", "0.7", "0.0", "5.4", "2.0"),
+    "routing_time_h": ("224.3", "207.8", "132.5", "246.7", "249.6"),
+    "unloading_time_h": ("4.0", "3.8", "3.5", "4.0", "4.0"),
+    "total_time_h": ("295.8", "240.7", "136.0", "343.9", "304.1"),
+    "exec_time_s": ("1.9", "0.1", "0.2", "1.0", "1.7"),
+}
+PAPER_1T20S = {
+    "reward": ("10473 ± 13", "9553 ± 1379", "9089 ± 1811", "10401 ± 267", "10443 ± 65"),
+    "success": ("100.0", "48.9", "45.6", "96.7", "98.9"),
+    "total_time_h": ("26.8", "58.6", "22.0", "48.7", "51.2"),
+    "charging_time_h": ("3.1", "11.6", "0.0", "11.9", "13.2"),
+    "exec_time_s": ("233.1", "0.2", "0.2", "0.2", "0.8"),
+}
+# fleet scales: normalized reward (success %) per method, from the paper's table
+PAPER_SCALES = {
+    "1T3S": ("1.000 (99.5 %)", "0.806 ± 0.448 (83.0 %)", "0.081 ± 0.428 (15.5 %)", "0.972 ± 0.229 (98.0 %)", "0.987 ± 0.136 (99.0 %)"),
+    "5T3S": ("1.000 (97.5 %)", "0.814 ± 0.213 (42.5 %)", "0.091 ± 0.198 (0.0 %)", "0.980 ± 0.085 (89.5 %)", "1.000 ± 0.039 (97.0 %)"),
+    "10T3S": ("1.000 (95.5 %)", "0.803 ± 0.150 (16.5 %)", "0.083 ± 0.152 (0.0 %)", "0.989 ± 0.055 (87.5 %)", "1.000 ± 0.027 (95.0 %)"),
+    "30T3S": ("1.000 (88.5 %)", "0.796 ± 0.082 (0.0 %)", "0.125 ± 0.086 (0.0 %)", "0.974 ± 0.035 (53.0 %)", "0.999 ± 0.014 (86.5 %)"),
+    "50T3S": ("1.000 (77.0 %)", "0.802 ± 0.066 (0.0 %)", "0.305 ± 0.090 (0.0 %)", "0.948 ± 0.036 (4.5 %)", "1.005 ± 0.013 (76.5 %)"),
+    "100T3S": ("1.000 (59.5 %)", "0.800 ± 0.048 (0.0 %)", "0.321 ± 0.059 (0.0 %)", "0.959 ± 0.023 (2.0 %)", "1.005 ± 0.011 (60.0 %)"),
+}
+LABEL_TO_METRIC = {
+    "Reward (-)": "reward", "Success rate (%)": "success", "Avg. truck SoC at finish (%)": "soc_at_finish",
+    "Total deliveries (-)": "deliveries", "Total charging sessions (-)": "charging_sessions",
+    "Total charging time (h)": "charging_time_h", "Total waiting time (h)": "waiting_time_h",
+    "Total routing time (h)": "routing_time_h", "Unloading time (h)": "unloading_time_h",
+    "Total time (h)": "total_time_h", "Exec. time (s)": "exec_time_s",
+}
+
+
+def run_table(name: str, settings: list[str], methods: list[str], scenarios: int, args: argparse.Namespace,
+              log: list[str]):
+    """Evaluate each method on the settings (one results file per table); returns rows and n/a notes."""
+    import pandas as pd
+
+    out = Path(args.results_dir) / f"{name}.parquet"
+    parts, skipped, timings = [], {}, {}
+    for m in methods:
+        t0 = time.perf_counter()
+        try:
+            rows = evaluate(settings, [m], scenarios=scenarios, seed=args.seed, workers=args.workers,
+                            backend=args.backend, network=str(args.network), output=out, progress=None)
+        except (InstanceError, SolverError, RuntimeError) as exc:
+            skipped[m] = str(exc).splitlines()[0][:200]
+            print(f"{name}: {m}: not applicable: {skipped[m]}", file=sys.stderr)
+            continue
+        timings[m] = time.perf_counter() - t0
+        parts.append(rows)
+        print(f"{name}: {m}: {len(rows)} rows in {timings[m]:.1f} s", file=sys.stderr)
+    log.append(f"- {name}: " + ", ".join(f"{m} {t:.1f} s" for m, t in timings.items()) +
+               f" (wall time with {args.workers} worker{'s' * (args.workers > 1)}, resumed rows not re-run)")
+    rows = pd.concat(parts, ignore_index=True) if parts else None
+    return rows, skipped
+
+
+def with_paper(header: list[str], rows: list[list], paper: dict[str, tuple[str, ...]]) -> tuple[list[str], list[list]]:
+    """Append the paper's columns to a metric table (rows labelled as in report.METRIC_ROWS)."""
+    header = header + [f"paper: {c}" for c in PAPER_COLUMNS]
+    out = []
+    for r in rows:
+        key = LABEL_TO_METRIC.get(r[0])
+        figs = paper.get(key, ("",) * len(PAPER_COLUMNS)) if key else ("",) * len(PAPER_COLUMNS)
+        out.append(r + [f or "·" for f in figs])
+    return header, out
+
+
+def skipped_note(skipped: dict[str, str]) -> str:
+    if not skipped:
+        return ""
+    return "\n\nNot applicable: " + "; ".join(f"`{m}` ({why})" for m, why in skipped.items())
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("-o", "--output", required=True, help="markdown file to write")
+    p.add_argument("--network", default=str(DEFAULT_NETWORK), help="California-format folder")
+    p.add_argument("--methods", help="comma-separated (default: every registered policy)")
+    p.add_argument("--methods-1t20s", help="methods for 1T20S (default: --methods)")
+    p.add_argument("--scenarios", type=int, default=200)
+    p.add_argument("--scenarios-1t20s", type=int, default=100)
+    p.add_argument("--settings", default=",".join(FLEET_SETTINGS))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--backend", choices=["processes", "ray"], default="processes")
+    p.add_argument("--reference", help="normalized-reward reference (default: milp if run, else the first method)")
+    p.add_argument("--results-dir", help="parquet results (resumable); default: OUTPUT_results/ beside the output")
+    p.add_argument("--skip", default="", help="tables to skip: detail,scales,1t20s")
+    args = p.parse_args(argv)
+    if not Path(args.network).is_dir():
+        print(f"{args.network}: network folder not found (give --network DIR)", file=sys.stderr)
+        return 2
+    args.results_dir = args.results_dir or str(Path(args.output).with_suffix("")) + "_results"
+    known = policy_names()
+    methods = [m.strip() for m in args.methods.split(",")] if args.methods else \
+        sorted(known, key=lambda m: (next((i for i, k in enumerate(PAPER_ORDER) if m.startswith(k)), 99), m))
+    methods_1t20s = [m.strip() for m in args.methods_1t20s.split(",")] if args.methods_1t20s else methods
+    skip = {s.strip().lower() for s in args.skip.split(",") if s.strip()}
+    settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    log: list[str] = []
+    t_all = time.perf_counter()
+    parts = [f"# The paper's tables, regenerated\n\nNetwork `{args.network}`; seed {args.seed}; "
+             f"methods {', '.join(f'`{m}`' for m in methods)}. Our columns first, the paper's published "
+             "figures (its tables, as in PAPER_FACTS.md) after them (`·`: not published). Std: sample std over scenarios."]
+
+    if "detail" not in skip:
+        rows, skipped = run_table("10T3S", ["10T3S"], methods, args.scenarios, args, log)
+        parts.append(f"## Table 1: 10T3S, {args.scenarios} scenarios")
+        if rows is not None:
+            header, body = with_paper(*metric_table(rows, "10T3S", args.reference), PAPER_10T3S)
+            parts.append(render(header, body) + skipped_note(skipped))
+
+    if "scales" not in skip:
+        rows, skipped = run_table("scales", settings, methods, args.scenarios, args, log)
+        parts.append(f"## Table 2: fleet scales, {args.scenarios} scenarios per setting\n\n"
+                     "Normalized reward (per scenario reward / reference reward, averaged) ± std (success %).")
+        if rows is not None:
+            header, body = settings_table(rows, args.reference)
+            header = header + [f"paper: {c}" for c in PAPER_COLUMNS]
+            body = [r + list(PAPER_SCALES.get(r[0], ("·",) * len(PAPER_COLUMNS))) for r in body]
+            parts.append(render(header, body) + skipped_note(skipped))
+            header, body = win_table(rows)
+            parts.append("Episode-wise win ratio (% of scenarios with the best reward among our methods; "
+                         "paper, in its text: 10T3S Math. Opt. 54.0, GraphPPO 26.5):\n\n" + render(header, body))
+
+    if "1t20s" not in skip:
+        rows, skipped = run_table("1T20S", ["1T20S"], methods_1t20s, args.scenarios_1t20s, args, log)
+        parts.append(f"## Table 3: 1T20S (flexible order, return to depot), {args.scenarios_1t20s} scenarios")
+        if rows is not None:
+            header, body = with_paper(*metric_table(rows, "1T20S", args.reference), PAPER_1T20S)
+            parts.append(render(header, body) + skipped_note(skipped))
+
+    parts.append("## Wall time\n\n" + "\n".join(log) + f"\n- total: {time.perf_counter() - t_all:.1f} s")
+    from etruck_opt.util import atomic_write_text
+
+    atomic_write_text(args.output, "\n\n".join(parts) + "\n")
+    print(f"{args.output}: written", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,534 @@
+"""Every method on the same scenarios (common random numbers) → one row per (instance, scenario, method).
+
+A *source* is a paper setting (`"10T3S"`: a fresh instance drawn per scenario with the paper's
+generator, seed = scenario seed) or an instance (a file, a glob of files, or an `Instance`). Scenario
+s of a run uses the seed `seed + s`, identical for every method. Methods are policy specs resolved by
+`load_policy` (registered names, `name:ARG`, `file.py:Class`), so every policy registered anywhere is
+evaluated without changes here. Each (scenario, method) gets a freshly built policy and simulator, so
+a row does not depend on which other rows ran before it, in which process, or on which backend.
+
+Rows hold every metric of `EpisodeMetrics.row()`, the policy's own stats (`plan_deviations`; the
+entries of its `last_stats` dict when it has one, e.g. `gap`, `status`) and timings:
+`exec_time_s` = all time spent in the method (building the policy, `reset`, every `act`; a planner
+that solves in its constructor or in `reset` is charged for it), split into `setup_time_s` and
+`decide_time_s`, and `wall_time_s` (the whole episode, simulation included).
+
+With `output=`, the table is a parquet file rewritten atomically every few rows; a run started again
+with the same output skips the rows already there (it may add scenarios, methods or sources).
+Backends: in-process (`workers=1`), `processes` (a process pool) or `ray` (Ray tasks, on a local Ray
+or on the cluster at `ray_address`); all give the same rows up to the timing columns.
+"""
+from __future__ import annotations
+
+import glob
+import io
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from .errors import InstanceError, SolverError
+
+KEY_COLUMNS = ("instance", "scenario", "method")
+TIMING_COLUMNS = ("exec_time_s", "setup_time_s", "decide_time_s", "wall_time_s")
+_META_KEY = b"etruck_evaluate"
+_FLUSH_ROWS = 25
+_FLUSH_SECONDS = 10.0
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where the instance of a scenario comes from: a setting drawn per scenario, or one instance."""
+
+    key: str  # the `instance` column: "10T3S" or the file path as given
+    fingerprint: str  # what must match when a run resumes into an existing output
+    trucks: int
+    stops: int
+    mode: str
+    network: Any = None  # setting: the Network; instance: None
+    network_ref: str | None = None
+    instance: Any = None  # instance: the Instance
+
+    def instance_for(self, scenario_seed: int) -> Any:
+        if self.instance is not None:
+            return self.instance
+        from .generate import generate_instance
+
+        return generate_instance(self.network, self.trucks, self.stops, self.mode, scenario_seed,
+                                 network_path=self.network_ref)
+
+
+# ---------------------------------------------------------------------------- resolving inputs
+
+def resolve_sources(source: Any, network: str = "synthetic", mode: str | None = None) -> list[Source]:
+    """Settings ('10T3S'), instance files, globs, `Instance` objects, or a list of them."""
+    items = list(source) if isinstance(source, (list, tuple)) else [source]
+    if not items:
+        raise InstanceError("evaluate", "source", "give at least one setting or instance file")
+    out: list[Source] = []
+    net_cache: dict[str, tuple[Any, str]] = {}
+    for item in items:
+        for src in _resolve_one(item, network, mode, net_cache):
+            if any(s.key == src.key for s in out):
+                raise InstanceError(src.key, "source", "listed twice")
+            out.append(src)
+    return out
+
+
+def _resolve_one(item: Any, network: str, mode: str | None, net_cache: dict) -> list[Source]:
+    from .instance import Instance, load_instance
+
+    if isinstance(item, Instance):
+        return [_instance_source(item.name, item, f"instance {item.name}")]
+    text = os.fspath(item)
+    if Path(text).is_file():
+        return [_instance_source(text, load_instance(text), f"file {Path(text).resolve()}")]
+    if any(ch in text for ch in "*?["):
+        files = sorted(glob.glob(text))
+        if not files:
+            raise InstanceError(text, "--instances", "the pattern matches no file")
+        return [_instance_source(f, load_instance(f), f"file {Path(f).resolve()}") for f in files]
+    from .generate import parse_setting
+
+    if text.lower().endswith(".json") or os.sep in text:
+        raise InstanceError(text, "(file)", "no such file")
+    trucks, stops = parse_setting(text)
+    if network not in net_cache:
+        from .network import resolve_network
+
+        net_cache[network] = resolve_network(network)
+    net, ref = net_cache[network]
+    m = mode or ("flexible" if trucks == 1 and stops >= 10 else "sequential")  # as `etruck generate`
+    key = f"{trucks}T{stops}S"
+    return [Source(key, f"setting {key} {m} on {ref}", trucks, stops, m, net, ref)]
+
+
+def _instance_source(key: str, inst: Any, fingerprint: str) -> Source:
+    mode = inst.trucks[0].order if inst.trucks else "sequential"
+    return Source(key, fingerprint, len(inst.trucks), inst.max_stops, mode, instance=inst)
+
+
+def resolve_methods(methods: str | Sequence[str]) -> list[tuple[str, str]]:
+    """(label, spec to load) per method; 'file.py:Class' is made absolute for the workers."""
+    from .policies.registry import policy_names
+
+    if isinstance(methods, str):
+        methods = [m for m in (x.strip() for x in methods.split(",")) if m]
+    if not methods:
+        raise InstanceError("--methods", "methods", "give at least one method")
+    known = policy_names()
+    out = []
+    for m in methods:
+        name, _, arg = m.partition(":")
+        if name in known:
+            out.append((m, m))
+        elif name.endswith(".py"):
+            if not Path(name).is_file():
+                raise InstanceError(name, "--methods", "policy file does not exist")
+            out.append((m, f"{Path(name).resolve()}:{arg}"))
+        else:
+            raise InstanceError("--methods", "methods", f"unknown method {m!r} (known: {', '.join(known)}, or path.py:Class)")
+        if [lbl for lbl, _ in out].count(m) > 1:
+            raise InstanceError("--methods", "methods", f"{m!r} listed twice")
+    return out
+
+
+# ---------------------------------------------------------------------------- one episode
+
+class _Timed:
+    """Wraps a policy to time `reset` (planners may solve there); everything else passes through."""
+
+    def __init__(self, policy: Any):
+        self._policy = policy
+        self.reset_s = 0.0
+
+    def reset(self, sim: Any, seed: int) -> None:
+        t0 = time.perf_counter()
+        self._policy.reset(sim, seed)
+        self.reset_s += time.perf_counter() - t0
+
+    def act(self, decision: Any) -> Any:
+        return self._policy.act(decision)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._policy, name)
+
+
+def run_unit(source: Source, scenario_seed: int, label: str, spec: str, base_seed: int,
+             deterministic: bool = False, instance: Any = None) -> dict:
+    """One (scenario, method) row: a fresh policy and simulator, the episode, its metrics and stats."""
+    from .policies import load_policy
+    from .sim.engine import Simulator
+    from .sim.runner import run_episode
+
+    inst = instance if instance is not None else source.instance_for(scenario_seed)
+    t0 = time.perf_counter()
+    policy = load_policy(spec, inst, base_seed)
+    built = time.perf_counter() - t0
+    timed = _Timed(policy)
+    sim = Simulator(inst, deterministic=True if deterministic else None)
+    metrics = run_episode(sim, timed, scenario_seed)
+    wall = time.perf_counter() - t0
+    row: dict[str, Any] = {"instance": source.key, "scenario": int(scenario_seed), "method": label,
+                           "trucks": source.trucks, "stops": source.stops, **metrics.row()}
+    row["truncated"] = bool(row["truncated"])
+    row["decide_time_s"] = row["exec_time_s"]
+    row["setup_time_s"] = built + timed.reset_s
+    row["exec_time_s"] = row["decide_time_s"] + row["setup_time_s"]
+    row["wall_time_s"] = wall
+    stats = getattr(policy, "last_stats", None)
+    if isinstance(stats, dict):
+        for k, v in stats.items():
+            col = str(k) if str(k) not in row else f"stat_{k}"
+            val = _scalar(v)
+            if val is not None:
+                row[col] = val
+    return row
+
+
+def _scalar(v: Any) -> Any:
+    if v is None:
+        return None
+    if isinstance(v, bool):
+        return float(v)
+    if isinstance(v, (int, float)):
+        return float(v)
+    if hasattr(v, "item") and callable(v.item):  # numpy scalars
+        try:
+            return _scalar(v.item())
+        except (TypeError, ValueError):
+            pass
+    if isinstance(v, str):
+        return v
+    return json.dumps(v, default=str)
+
+
+# ---------------------------------------------------------------------------- workers
+
+_CTX: dict[str, Any] = {}
+
+
+def _run_chunk(ctx: dict, chunk: list[tuple]) -> dict:
+    """Run units (source key, scenario seed, label, spec); the instance is drawn once per scenario.
+    Never raises: errors come back as data so that every backend reports them alike."""
+    from .policies.registry import policy_names
+
+    rows = []
+    last: tuple | None = None
+    inst = None
+    unit = None
+    try:
+        policy_names()  # import the registry and its plug-ins before any timing starts
+        for unit in chunk:
+            key, seed, label, spec = unit
+            src = ctx["sources"][key]
+            if last != (key, seed):
+                inst, last = src.instance_for(seed), (key, seed)
+            rows.append(run_unit(src, seed, label, spec, ctx["seed"], ctx["deterministic"], inst))
+    except InstanceError as exc:
+        return {"rows": rows, "error": ("instance", (exc.file, exc.field, exc.reason), unit, "")}
+    except SolverError as exc:
+        return {"rows": rows, "error": ("solver", (str(exc),), unit, "")}
+    except Exception as exc:  # a policy's bug: report which unit, keep the finished rows
+        return {"rows": rows, "error": ("other", (f"{type(exc).__name__}: {exc}",), unit, traceback.format_exc())}
+    return {"rows": rows}
+
+
+def _init_worker(ctx_bytes: bytes) -> None:
+    import pickle
+
+    _CTX["ctx"] = pickle.loads(ctx_bytes)
+
+
+def _pool_chunk(chunk: list[tuple]) -> dict:
+    return _run_chunk(_CTX["ctx"], chunk)
+
+
+def _ray_chunk(ctx_box: list, ctx_id: str, chunk: list[tuple]) -> dict:
+    """Ray task body: the shared context travels once through the object store, cached per worker."""
+    if _CTX.get("ray_id") != ctx_id:
+        import ray
+
+        _CTX["ray_ctx"], _CTX["ray_id"] = ray.get(ctx_box[0]), ctx_id
+    return _run_chunk(_CTX["ray_ctx"], chunk)
+
+
+def _raise_remote(err: tuple) -> None:
+    kind, args, unit, tb = err
+    if kind == "instance":
+        raise InstanceError(*args)
+    if kind == "solver":
+        raise SolverError(*args)
+    where = f"method {unit[2]!r} on {unit[0]} scenario {unit[1]}" if unit else "evaluation"
+    raise RuntimeError(f"{where} failed: {args[0]}\n{tb}")
+
+
+def _backend_inline(ctx: dict, chunks: list, workers: int, ray_address: str | None,
+                    on_result: Callable[[dict], bool]) -> None:
+    for chunk in chunks:
+        if not on_result(_run_chunk(ctx, chunk)):
+            return
+
+
+def _backend_processes(ctx: dict, chunks: list, workers: int, ray_address: str | None,
+                       on_result: Callable[[dict], bool]) -> None:
+    import pickle
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                             initializer=_init_worker, initargs=(pickle.dumps(ctx),)) as pool:
+        pending = {pool.submit(_pool_chunk, c) for c in chunks}
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    if not on_result(fut.result()):
+                        return
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _mp_context() -> Any:
+    """spawn (no inherited threads or locks from torch or ray, the same on every platform), unless the
+    main module cannot be imported again by a child (`python - <<EOF`): then fork, where available."""
+    import multiprocessing
+
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None)
+    if main_file is not None and not os.path.isfile(main_file) and "fork" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
+
+
+def _backend_ray(ctx: dict, chunks: list, workers: int, ray_address: str | None,
+                 on_result: Callable[[dict], bool]) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise SolverError("the ray backend needs Ray: pip install -e \".[ray]\" (or pip install \"ray[default]\")") from None
+    import logging
+    import uuid
+
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+        if ray_address:
+            kwargs["address"] = ray_address
+        else:  # a fresh local Ray, even when another one runs on this machine
+            kwargs.update(address="local", num_cpus=workers)
+        ray.init(**kwargs)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=2)(_ray_chunk)
+        box = [ray.put(ctx)]
+        ctx_id = uuid.uuid4().hex
+        pending = [task.remote(box, ctx_id, c) for c in chunks]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                if not on_result(ray.get(ref)):
+                    for p in pending:
+                        ray.cancel(p, force=False)
+                    return
+    finally:
+        if started:
+            ray.shutdown()
+
+
+BACKENDS = {"inline": _backend_inline, "processes": _backend_processes, "ray": _backend_ray}
+
+
+# ---------------------------------------------------------------------------- the table on disk
+
+def read_results(path: str | os.PathLike) -> tuple[Any, dict]:
+    """The rows of an evaluation file and its metadata (the sources it was run on)."""
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+    except FileNotFoundError:
+        raise InstanceError(path, "(file)", "no such file") from None
+    except Exception as exc:  # noqa: BLE001  (pyarrow raises several types for a bad file)
+        raise InstanceError(path, "(file)", f"not a readable parquet file ({type(exc).__name__})") from None
+    raw = (table.schema.metadata or {}).get(_META_KEY)
+    meta = json.loads(raw) if raw else {}
+    df = table.to_pandas()
+    missing = [c for c in KEY_COLUMNS if c not in df.columns]
+    if missing:
+        raise InstanceError(path, missing[0], "column missing: not an `etruck evaluate` results file")
+    return df, meta
+
+
+def write_results(path: str | os.PathLike, df: Any, meta: dict) -> None:
+    """Atomically (temporary file + rename) write the rows with their metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from .util import atomic_write_bytes
+
+    table = pa.Table.from_pandas(_clean(df), preserve_index=False)
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}), _META_KEY: json.dumps(meta).encode()})
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _clean(df: Any) -> Any:
+    """Object columns mixing strings and NaN (a stat only some methods report) → None for missing."""
+    df = df.copy()
+    for col in df.columns:
+        if df[col].dtype == object:
+            df[col] = [None if isinstance(v, float) and math.isnan(v) else v for v in df[col]]
+    return df
+
+
+def _order(df: Any, sources: list[str], methods: list[str]) -> Any:
+    """Deterministic row order: sources and methods as given (others after, by name), scenario."""
+    s_rank = {k: i for i, k in enumerate(sources)}
+    m_rank = {k: i for i, k in enumerate(methods)}
+    big = len(sources) + len(methods) + 1
+    keys = df.assign(_s=df["instance"].map(lambda k: s_rank.get(k, big)),
+                     _m=df["method"].map(lambda k: m_rank.get(k, big)))
+    keys = keys.sort_values(["_s", "instance", "scenario", "_m", "method"], kind="mergesort")
+    return keys.drop(columns=["_s", "_m"]).reset_index(drop=True)
+
+
+# ---------------------------------------------------------------------------- evaluate
+
+def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, seed: int = 0, workers: int = 1,
+             backend: str = "processes", ray_address: str | None = None, output: str | os.PathLike | None = None,
+             network: str = "synthetic", mode: str | None = None, deterministic: bool = False,
+             progress: bool | None = None, max_rows: int | None = None, chunk_size: int | None = None) -> Any:
+    """Run every method on scenarios seed … seed + scenarios − 1 of every source; returns the rows
+    of this run (resumed ones included) as a DataFrame, in a deterministic order.
+
+    `workers=1` with the processes backend runs in this process. `max_rows` is a testing hook: stop
+    (as if killed) once at least that many new rows are done; `chunk_size` sets units per task."""
+    import pandas as pd
+
+    if scenarios < 1:
+        raise InstanceError("--scenarios", "scenarios", "must be ≥ 1")
+    if workers < 1:
+        raise InstanceError("--workers", "workers", "must be ≥ 1")
+    if backend not in ("processes", "ray"):
+        raise InstanceError("--backend", "backend", f"{backend!r} is not one of processes, ray")
+    srcs = resolve_sources(source, network, mode)
+    meths = resolve_methods(methods)
+    labels = [lbl for lbl, _ in meths]
+    meta = {"version": 1, "deterministic": bool(deterministic),
+            "sources": {s.key: s.fingerprint for s in srcs}}
+    old, old_meta = None, {}
+    if output is not None and Path(output).exists():
+        old, old_meta = read_results(output)
+        _check_resume(output, old_meta, meta)
+        meta["sources"] = {**old_meta.get("sources", {}), **meta["sources"]}
+    done = set()
+    if old is not None:
+        done = set(zip(old["instance"], old["scenario"].astype(int), old["method"]))
+    units = [(s.key, seed + k, lbl, spec) for s in srcs for k in range(scenarios) for lbl, spec in meths
+             if (s.key, seed + k, lbl) not in done]
+    new_rows: list[dict] = []
+    state = {"flushed": 0, "t": time.monotonic()}
+
+    def table() -> Any:
+        parts = [p for p in (old, pd.DataFrame(new_rows) if new_rows else None) if p is not None]
+        if not parts:
+            return pd.DataFrame(columns=list(KEY_COLUMNS))
+        df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
+        return _order(df, [s.key for s in srcs], labels)
+
+    def flush(force: bool = False) -> None:
+        if output is None or len(new_rows) == state["flushed"]:
+            return
+        if force or len(new_rows) - state["flushed"] >= _FLUSH_ROWS or time.monotonic() - state["t"] > _FLUSH_SECONDS:
+            write_results(output, table(), meta)
+            state["flushed"], state["t"] = len(new_rows), time.monotonic()
+
+    if units:
+        ctx = {"sources": {s.key: s for s in srcs}, "seed": seed, "deterministic": bool(deterministic)}
+        parallel = workers > 1 or backend == "ray"
+        size = chunk_size or (max(1, min(16, len(units) // (workers * 8))) if parallel else 1)
+        chunks = [units[i:i + size] for i in range(0, len(units), size)]
+        run = BACKENDS[backend if parallel else "inline"]
+        show = sys.stderr.isatty() if progress is None else progress
+        error: list[tuple] = []
+        with _Progress(len(units), f"evaluate ({backend}, {workers} worker{'s' * (workers > 1)})", show) as bar:
+            def on_result(res: dict) -> bool:
+                new_rows.extend(res["rows"])
+                bar.advance(len(res["rows"]))
+                if "error" in res:
+                    error.append(res["error"])
+                    return False
+                flush()
+                return max_rows is None or len(new_rows) < max_rows
+
+            try:
+                run(ctx, chunks, workers, ray_address, on_result)
+            finally:
+                flush(force=True)
+        if error:
+            _raise_remote(error[0])
+    elif output is not None and old is not None and old_meta.get("sources") != meta["sources"]:
+        write_results(output, table(), meta)  # nothing to run, but record the sources of this run
+    df = table()
+    wanted = df["instance"].isin([s.key for s in srcs]) & df["method"].isin(labels) & \
+        df["scenario"].between(seed, seed + scenarios - 1)
+    return df[wanted].reset_index(drop=True)
+
+
+def _check_resume(output: Any, old: dict, new: dict) -> None:
+    if not old:
+        return
+    if bool(old.get("deterministic", False)) != new["deterministic"]:
+        raise InstanceError(output, "evaluation", "holds results of a run with a different --deterministic; use another -o")
+    for key, fp in new["sources"].items():
+        have = old.get("sources", {}).get(key)
+        if have is not None and have != fp:
+            raise InstanceError(output, "evaluation", f"holds {key!r} as '{have}', not '{fp}'; use another -o")
+
+
+class _Progress:
+    """A rich progress bar with an ETA on stderr (or nothing)."""
+
+    def __init__(self, total: int, label: str, show: bool):
+        self.total, self.label, self.show = total, label, show
+        self._prog = None
+
+    def __enter__(self) -> "_Progress":
+        if self.show:
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn,
+                                       TimeRemainingColumn)
+
+            self._prog = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                                  TimeElapsedColumn(), "eta", TimeRemainingColumn(), console=Console(stderr=True),
+                                  transient=False)
+            self._prog.__enter__()
+            self._task = self._prog.add_task(self.label, total=self.total)
+        return self
+
+    def advance(self, n: int) -> None:
+        if self._prog is not None:
+            self._prog.advance(self._task, n)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._prog is not None:
+            self._prog.__exit__(*exc)
+
+
+def summary(df: Any) -> Any:
+    """Per (instance, method): rows, mean reward, success %, mean exec time and summed wall time."""
+    g = df.groupby(["instance", "method"], sort=False)
+    out = g.agg(rows=("reward", "size"), reward=("reward", "mean"), success=("success", "mean"),
+                exec_time_s=("exec_time_s", "mean"), wall_time_s=("wall_time_s", "sum"))
+    out["success"] *= 100.0
+    return out.reset_index()
+
+
+def iter_setting_grid(trucks: Iterable[int], stops: Iterable[int]) -> list[str]:
+    """Setting names of a trucks × stops grid, e.g. ['1T1S', '1T2S', …]."""
+    return [f"{t}T{s}S" for t in trucks for s in stops]
