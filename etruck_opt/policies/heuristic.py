@@ -4,6 +4,8 @@ Go to the next delivery if the battery covers it plus reaching the nearest charg
 (just the delivery if it is the last stop); else, at a charger, charge for the smallest listed
 duration covering 1.05 × the shortfall at an assumed linear 42.5 kW; else drive to the reachable
 charger that minimises that required charging time. Energies are conservative (× α).
+One addition of ours: chargers already visited since the truck's last delivery are avoided
+when another is offered (the paper's rule can shuttle between two chargers until the time limit).
 """
 from __future__ import annotations
 
@@ -16,18 +18,21 @@ ASSUMED_KW = 42.5
 
 
 class FleetHeuristic:
-    name = "heuristic"
+    def __init__(self, conservative: bool = False) -> None:
+        self.conservative = conservative
+        self.name = "heuristic+" if conservative else "heuristic"
+        self.visited: dict[int, tuple[int, set[int]]] = {}
 
     def reset(self, sim: Any, seed: int) -> None:
-        pass
+        self.visited = {}
 
     def act(self, decision: Decision) -> int:
         sim, i, acts = decision.sim, decision.truck, decision.actions
         sp = sim.space
         st = sim._static
-        alpha = sim.alpha
+        alpha = sim.alpha if self.conservative else 1.0
         n = sim.node[i]
-        avail = sim.energy[i] - sim.bmin[i]
+        avail = sim.energy[i] - (sim.bmin[i] if self.conservative else 0.0)
         rem = sim.remaining[i]
         if sim.flexible[i] and rem:
             d = min(rem, key=sim.tau[n].__getitem__)
@@ -49,10 +54,16 @@ class FleetHeuristic:
                 if sp.durations[a - sp.charge0] >= hours:
                     return a
             return charges[-1]
+        done, seen = self.visited.get(i, (-1, set()))
+        if done != sim.done_count[i]:
+            seen = set()
+        if sim.charger_at[n] >= 0:
+            seen.add(n)
+        self.visited[i] = (sim.done_count[i], seen)
+        options = [a for a in acts if sp.kind(a) == NAV_CHARGER]
+        fresh = [a for a in options if sim.charger_node[a] not in seen]
         best, best_key = None, None
-        for a in acts:
-            if sp.kind(a) != NAV_CHARGER:
-                continue
+        for a in fresh or options:
             c = sim.charger_node[a]
             shortfall = need_from(c) - (avail - alpha * sim.en[n][c])
             key = (max(0.0, shortfall) / ASSUMED_KW, sim.tau[n][c])

@@ -27,6 +27,7 @@ def _builtin() -> None:
     from .tour import TourHeuristic
 
     register_policy("heuristic", lambda inst, arg, seed: FleetHeuristic())
+    register_policy("heuristic+", lambda inst, arg, seed: FleetHeuristic(conservative=True))
     register_policy("random", lambda inst, arg, seed: RandomFeasible(seed))
     register_policy("nn2opt-tour", lambda inst, arg, seed: TourHeuristic())
     try:
