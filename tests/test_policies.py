@@ -23,13 +23,20 @@ def _rewards(inst, policy, n: int) -> list[float]:
     return [run_episode(sim, policy, s).reward for s in range(n)]
 
 
+def test_heuristic_plus_beats_reference_heuristic_on_10T3S():
+    inst = shipped("10T3S")
+    plus = _rewards(inst, FleetHeuristic(conservative=True), 20)
+    ref = _rewards(inst, FleetHeuristic(), 20)
+    assert statistics.fmean(plus) > statistics.fmean(ref) + 1000
+
+
 def test_heuristic_beats_random_on_10T3S():
     inst = shipped("10T3S")
-    h = _rewards(inst, FleetHeuristic(), 20)
+    h = _rewards(inst, FleetHeuristic(conservative=True), 20)
     r = _rewards(inst, RandomFeasible(0), 20)
     assert statistics.fmean(h) > statistics.fmean(r) + 1000
     sim = Simulator(inst)
-    success = statistics.fmean(run_episode(sim, FleetHeuristic(), s).success for s in range(20))
+    success = statistics.fmean(run_episode(sim, FleetHeuristic(conservative=True), s).success for s in range(20))
     assert success >= 0.5
 
 
@@ -103,7 +110,7 @@ def test_heuristic_rules_on_a_tiny_instance():
                       trucks=[truck("T0", "n0", ["n4"], initial=200.0)])
     inst = build(d)
     sim = Simulator(inst, trace=True)
-    h = FleetHeuristic()
+    h = FleetHeuristic(conservative=True)  # the α-conservative variant: the rule below is its own
     sp = sim.space
     first = h.act(Decision(sim))
     assert sp.kind(first) == NAV_CHARGER and sim.charger_node[first] == inst.network.index["n2"]
