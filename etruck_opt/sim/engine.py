@@ -98,6 +98,7 @@ class Simulator:
         self.seq = 0
         self.steps = 0
         self.events = 0
+        self.n_terminated = 0
         self.reward_acc = 0.0
         self.total_reward = 0.0
         self.truncated = False
@@ -336,6 +337,7 @@ class Simulator:
     def _terminate(self, i: int, how: int) -> None:
         self._collect(i)
         self.status[i] = how
+        self.n_terminated += 1
         self.finish_t[i] = self.t
         k = self.port[i]
         if k >= 0:

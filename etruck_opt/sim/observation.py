@@ -7,9 +7,11 @@ the fleet: [fraction of trucks terminated, mean SoC].
 """
 from __future__ import annotations
 
+from operator import truediv
+
 import numpy as np
 
-from .engine import DONE, Simulator
+from .engine import Simulator
 
 TRUCK_FEATURES = 6
 FLEET_FEATURES = 2
@@ -57,8 +59,7 @@ class FlatObserver:
         out[base + 3] = 1.0 if sim.charger_at[n] >= 0 else 0.0
         out[base + 4] = 1.0 if sim.port[i] >= 0 else 0.0
         out[base + 5] = 1.0 if sim.just_charged[i] else 0.0
-        st = sim.status
         nt = sim.n_trucks
-        out[base + 6] = sum(1 for s in st if s >= DONE) / nt
-        out[base + 7] = sum(e / c for e, c in zip(sim.energy, sim.cap)) / nt
+        out[base + 6] = sim.n_terminated / nt
+        out[base + 7] = sum(map(truediv, sim.energy, sim.cap)) / nt
         return out
