@@ -1,0 +1,179 @@
+"""Closed-loop re-planning (policy ``milp-replan``).
+
+At every decision of a truck its own model (sequential or flexible, as in `milp_common`) is
+solved again from the realised state: its node, energy, the clock, its remaining deliveries and,
+when it holds a port at a charger and may charge, the option to charge right there first. What is
+known about the stations at that moment enters as the earliest time a port frees for a newcomer:
+ports held by charging trucks free at the end of their charge (known), ports held by deciding
+trucks now, and every truck already queued takes the next free port for its planned charge (its
+own last plan, else a default estimate). A station that is full until F counts as blocked on
+[now, F): the truck may go there and wait (the wait is in the model), or go elsewhere. The first
+step of the new plan is taken: charge (to the planned level) or drive to the next node. If the
+model has no solution (the realised state left no safe plan), the paper's heuristic acts instead
+and it counts as a deviation.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from ..policies.heuristic import FleetHeuristic
+from .milp_common import Ctx, Model, Settings, _actions, _repair
+
+DEFAULT_CHARGE_ESTIMATE_H = 1.0
+
+
+class MilpReplan:
+    name = "milp-replan"
+
+    def __init__(self, *, time_limit: float = 10.0, mip_gap: float = 1e-4, threads: int = 1, seed: int = 0,
+                 max_chargers_per_leg: int = 2, verbose: bool = False, mode: str | None = None):
+        self.settings = Settings(K=max_chargers_per_leg, port_capacity=False, time_limit=time_limit,
+                                 mip_gap=mip_gap, threads=threads, seed=seed, verbose=verbose)
+        self.mode = mode
+        self.deviations = 0
+        self.solves = 0
+        self._ctx: Ctx | None = None
+        self._inst = None
+        self._fallback = FleetHeuristic()
+        self._planned_charge: dict[int, float] = {}
+
+    def reset(self, sim: Any, seed: int) -> None:
+        if self._inst is not sim.instance:
+            self._inst = sim.instance
+            self._ctx = Ctx(sim.instance, self.settings)
+        self.deviations = 0
+        self._planned_charge = {}
+
+    # ------------------------------------------------------------------ station knowledge
+    def _port_free_times(self, sim: Any, me: int) -> dict[int, float]:
+        """Charger → earliest time a port frees for a truck arriving now (only full stations)."""
+        out: dict[int, float] = {}
+        from ..sim.engine import CHARGING
+
+        for k, ports in enumerate(sim.ports):
+            holders = [j for j in range(sim.n_trucks) if j != me and sim.port[j] == k]
+            q = [j for j in sim.queue[k] if j != me]
+            if len(holders) < ports and not q:
+                continue
+            rel = sorted(sim.act_end[j] if sim.status[j] == CHARGING else sim.t for j in holders)
+            rel += [sim.t] * (ports - len(rel))
+            rel = sorted(rel)
+            for j in q:  # queued trucks take the next free port, for their planned charge
+                r0 = rel.pop(0)
+                rel.append(max(r0, sim.t) + self._planned_charge.get(j, DEFAULT_CHARGE_ESTIMATE_H))
+                rel.sort()
+            free = max(sim.t, rel[0])
+            if free > sim.t + 1e-9:
+                out[k] = free
+        return out
+
+    # ------------------------------------------------------------------ act
+    def act(self, decision: Any) -> Any:
+        from .milp_flexible import flexible_spec
+        from .milp_sequential import sequential_spec
+
+        sim, i = decision.sim, decision.truck
+        if self._inst is not sim.instance:
+            self.reset(sim, 0)
+        ctx = self._ctx
+        n = sim.node[i]
+        b = sim.energy[i]
+        t = sim.t
+        k_here = sim.port[i]
+        can_charge = (k_here >= 0 and sim.charger_node[k_here] == n and not sim.just_charged[i]
+                      and b < sim.cap[i] - 1e-9)
+        order = self.mode or ("flexible" if sim.flexible[i] else "sequential")
+        build = flexible_spec if order == "flexible" else sequential_spec
+        spec, _ = build(ctx, i, node=n, b0=b, t0=t, remaining=list(sim.remaining[i]),
+                        start_charger=k_here if can_charge else -1)
+        if spec is None or spec.empty:
+            return self._fall_back(decision)
+        free = self._port_free_times(sim, i)
+        if free:
+            spec.blocked = {k: [(t - 1.0, f)] for k, f in free.items()}
+            spec.wait_ok = True
+        spec.horizon = max(spec.horizon, t + 1.0)
+        model = Model(ctx, [spec], [], self.settings)
+        r = model.solve(self.settings.time_limit)
+        self.solves += 1
+        if r["status"] not in ("optimal", "feasible"):
+            return self._fall_back(decision)
+        sol = model.extract()[0]
+        acts = _actions(ctx, spec, sol)
+        if _repair(ctx, spec, acts, False):
+            return self._fall_back(decision)
+        # remember the next planned charge (other trucks' queue estimates)
+        for a in acts:
+            if a[0] == "charge":
+                table = ctx.curves[a[1]].table(spec.cap)
+                self._planned_charge[i] = max(0.0, table.time_to(b, a[2]))
+                break
+        first = acts[0] if acts else None
+        if first is None:
+            return self._fall_back(decision)
+        if first[0] == "charge" and can_charge:
+            table = sim.tables[i][k_here]
+            hours = table.time_to(b, first[2])
+            if hours > 1e-9:
+                for h_idx, h in enumerate(sim.space.durations):
+                    a = sim.space.charge0 + h_idx
+                    if abs(h - hours) <= 1e-12 and a in decision.actions:
+                        return a
+                return ("charge", hours)
+            first = next((a for a in acts if a[0] == "drive"), None)
+            if first is None:
+                return self._fall_back(decision)
+        if first[0] != "drive":
+            first = next((a for a in acts if a[0] == "drive"), None)
+        v = first[1]
+        if v == n or not sim.alpha * sim.en[n][v] < b - sim.bmin[i]:
+            return self._fall_back(decision)
+        return _drive_action(sim, i, v, decision.actions)
+
+    def _fall_back(self, decision: Any) -> Any:
+        self.deviations += 1
+        return self._fallback.act(decision)
+
+
+def _drive_action(sim: Any, i: int, v: int, acts: list[int]) -> Any:
+    sp = sim.space
+    k = sim.charger_at[v]
+    if k >= 0 and k in acts:
+        return k
+    rem = sim.remaining[i]
+    if v in rem:
+        a = sp.n_chargers + sim.stops[i].index(v)
+        if a in acts:
+            return a
+    if v == sim.end_node[i] and not rem and sp.end_action in acts:
+        return sp.end_action
+    return ("drive", v)
+
+
+def replan_policy(instance: Any = None, arg: str | None = None, seed: int = 0) -> MilpReplan:
+    opts = parse_options(arg)
+    return MilpReplan(time_limit=float(opts.get("time_limit", 10.0)), mip_gap=float(opts.get("mip_gap", 1e-4)),
+                      threads=int(opts.get("threads", 1)), seed=int(opts.get("seed", seed)),
+                      max_chargers_per_leg=int(opts.get("max_chargers_per_leg", opts.get("k", 2))),
+                      mode=opts.get("mode"))
+
+
+def parse_options(arg: str | None) -> dict:
+    """'a=1,b=x,flag' → {'a': '1', 'b': 'x', 'flag': 'true'} (policy arguments after 'name:')."""
+    out: dict[str, str] = {}
+    if not arg:
+        return out
+    for part in arg.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        k, sep, v = part.partition("=")
+        out[k.strip().replace("-", "_")] = v.strip() if sep else "true"
+    return out
+
+
+def truthy(v: Any) -> bool:
+    return str(v).strip().lower() in ("1", "true", "yes", "on")
+
+
+__all__ = ["MilpReplan", "replan_policy", "parse_options", "truthy"]
