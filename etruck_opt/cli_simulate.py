@@ -8,6 +8,7 @@ import json
 import math
 import statistics
 import sys
+import time
 from typing import Any, Callable, Iterator
 
 from .cli_generate import nonneg_int
@@ -58,18 +59,21 @@ def run_simulate(args: argparse.Namespace) -> int:
     if args.scenarios < 1:
         raise InstanceError("--scenarios", "scenarios", "must be ≥ 1")
     make = scenario_instances(args)
-    first = make(args.seed)
-    policy = load_policy(args.policy, first, args.seed)
     rows: list[dict] = []
     trace: list[tuple] = []
-    sim = None
+    sim = policy = None
     for s in _progress(range(args.scenarios), "simulate", quiet=args.json and not sys.stderr.isatty()):
         seed = args.seed + s
-        inst = first if s == 0 else make(seed)
+        inst = make(seed)
+        setup_s = 0.0
         if sim is None or inst is not sim.instance:
+            # a new instance (or the first): planners plan it, so their solve time counts as exec time
+            t0 = time.perf_counter()
+            policy = load_policy(args.policy, inst, seed)
+            setup_s = time.perf_counter() - t0
             sim = Simulator(inst, trace=bool(args.trace), deterministic=True if args.deterministic else None)
         m = run_episode(sim, policy, seed)
-        rows.append({"scenario": seed, **m.row()})
+        rows.append({"scenario": seed, **m.row(), "exec_time_s": m.exec_time_s + setup_s})
         trace.extend((seed, *r) for r in sim.trace_rows)
     if args.trace:
         _write_trace(args.trace, trace)

@@ -47,6 +47,8 @@ def load_policy(spec: str, instance: Any = None, seed: int = 0) -> Any:
     name, _, arg = spec.partition(":")
     if name in _FACTORIES:
         return _FACTORIES[name](instance, arg or None, seed)
+    if spec.endswith(".json") and "plan" in _FACTORIES:  # a saved plan: follow it
+        return _FACTORIES["plan"](instance, spec, seed)
     if name.endswith(".py"):
         return _from_file(Path(name), arg, spec)
     raise InstanceError("--policy", "policy", f"unknown policy {spec!r} (known: {', '.join(policy_names())}, or path.py:Class)")

@@ -20,6 +20,11 @@ route duration exactly for the model, and no cumul finalizer has to guess chargi
   charging of its order, as the proxy over-estimates charging time);
 - cost = driving + the copies' charging times; guided local search within the time limit.
 OR-Tools has no random seed for the routing search; `seed` varies the first-solution strategy.
+
+Alone, the search often fails to insert the charge copies a route needs (insertion heuristics see
+only their cost) and drops deliveries; started from a solution (`initial`: e.g. the construction
+with the label DP's charging, each charge getting a dedicated copy of exactly its amount) it keeps
+every delivery and improves the orders under the proxy.
 The found customer orders are re-charged optimally on the exact curve by the callers in
 `etruck_opt.solvers.heuristics`.
 """
