@@ -58,3 +58,8 @@ def solve_instance(inst: Any, method: str = "milp", *, mode: str | None = None, 
     return fn(inst, mode=mode, time_limit=time_limit, mip_gap=mip_gap, threads=threads, seed=seed,
               verbose=verbose, port_capacity=port_capacity, discrete=discrete,
               max_chargers_per_leg=max_chargers_per_leg, **extra)
+
+
+from .register_heuristics import register as _register_heuristics  # noqa: E402
+
+_register_heuristics()

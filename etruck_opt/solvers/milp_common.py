@@ -1335,6 +1335,10 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
     comp_res: dict[int, dict] = {}
     n_solves = 0
     for spec in specs:
+        if spec.empty:  # nothing to do: finishes where it starts
+            sols[spec.index] = {"truck": spec.index, "legs": [], "visits": [], "finish": spec.t0, "start_target": None}
+            comp_res[spec.index] = {"status": "optimal", "objective": spec.t0, "bound": spec.t0, "runtime": 0.0}
+            continue
         left = deadline - time.perf_counter()
         model, r = _solve_single(ctx, spec, settings, left)
         n_solves += 1
