@@ -30,10 +30,10 @@ def _builtin() -> None:
     register_policy("heuristic+", lambda inst, arg, seed: FleetHeuristic(conservative=True))
     register_policy("random", lambda inst, arg, seed: RandomFeasible(seed))
     register_policy("nn2opt-tour", lambda inst, arg, seed: TourHeuristic())
-    try:
-        from .. import extensions  # noqa: F401  (planners and learned policies register themselves)
-    except ImportError:
-        pass
+    from .. import extensions  # noqa: F401  (the MILP policies register themselves)
+    from ..planner_policies import register as register_planners
+
+    register_planners()
 
 
 def policy_names() -> list[str]:
