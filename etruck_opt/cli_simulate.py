@@ -69,7 +69,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         if sim is None or inst is not sim.instance:
             # a new instance (or the first): planners plan it, so their solve time counts as exec time
             t0 = time.perf_counter()
-            policy = load_policy(args.policy, inst, seed)
+            policy = load_policy(args.policy, inst, args.seed)  # the policy seed is the run seed; reset() gets the scenario
             setup_s = time.perf_counter() - t0
             sim = Simulator(inst, trace=bool(args.trace), deterministic=True if args.deterministic else None)
         m = run_episode(sim, policy, seed)

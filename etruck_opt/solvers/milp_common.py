@@ -323,6 +323,26 @@ def heuristic_order_arcs(ctx: Ctx, spec: TruckSpec) -> list[tuple[int, int]]:
     return list(zip(full, full[1:]))
 
 
+def _min_charges(spec: TruckSpec) -> int:
+    """A lower bound on the number of charger stops of any route of the truck."""
+    into: dict[int, float] = {}
+    for arcs in spec.arcs.values():
+        for q, opts in arcs:
+            for o in opts:
+                into[q] = min(into.get(q, INF), sum(o.e_nom))
+    if spec.flexible:
+        need = sum(into.values())
+    else:
+        need = sum(into.values())
+    usable = spec.b0 - spec.bmin
+    if spec.start_charger >= 0:
+        usable = spec.cap - spec.bmin
+    per = spec.cap - spec.bmin
+    if need <= usable or per <= 0:
+        return 0
+    return int(math.ceil((need - usable) / per - 1e-9))
+
+
 def _n_options(spec: TruckSpec) -> int:
     return sum(len(o) for arcs in spec.arcs.values() for _, o in arcs)
 
@@ -579,6 +599,11 @@ class Model:
                 if p and stop.mask_lb_last is not None and stop.mask_lb > stop.mask_lb_last:
                     y_last = sum(y for (pp, q), y in y_of.items() if pp == p and spec.stops[q].kind in ("end", "sink"))
                     self.add(tv.B[p] >= bmin + margin + stop.mask_lb - (stop.mask_lb - stop.mask_lb_last) * y_last)
+        # at least k_min charger stops: the nominal energy of any route (each stop entered once by
+        # its cheapest option) minus what the battery holds, over what one charge can add
+        k_min = _min_charges(spec)
+        if k_min > 0:
+            self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
         term = spec.terminal
         tv.finish = tv.A[term] + spec.stops[term].unload
         # valid equalities that make the LP relaxation strong (implied in integer solutions):
@@ -769,6 +794,11 @@ class Model:
                 if p and stop.mask_lb_last is not None and stop.mask_lb > stop.mask_lb_last:
                     y_last = sum(y for (pp, q), y in y_of.items() if pp == p and spec.stops[q].kind in ("end", "sink"))
                     self.add(tv.B[p] >= bmin + margin + stop.mask_lb - (stop.mask_lb - stop.mask_lb_last) * y_last)
+        # at least k_min charger stops: the nominal energy of any route (each stop entered once by
+        # its cheapest option) minus what the battery holds, over what one charge can add
+        k_min = _min_charges(spec)
+        if k_min > 0:
+            self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
         term = spec.terminal
         tv.finish = tv.A[term] + spec.stops[term].unload
         self.add(tv.finish == spec.t0 + dur)
