@@ -34,6 +34,9 @@ def _builtin() -> None:
     from ..planner_policies import register as register_planners
 
     register_planners()
+    from ..learn.policies import register_learned_policies  # torch is imported only when used
+
+    register_learned_policies()
 
 
 def policy_names() -> list[str]:

@@ -1,0 +1,277 @@
+"""Learned policies behind the Policy protocol: `graphppo[:ARG]`, `maskppo[:ARG]`, `ppo[:ARG]`.
+
+ARG is a comma-separated list of a checkpoint PATH and/or a mode, `greedy` (default) or `sample`
+(draw from the policy, seeded per episode): `graphppo`, `graphppo:sample`,
+`graphppo:models/x.pt,sample`. Without a path the shipped checkpoint (models/*.pt, or
+$ETRUCK_MODELS) whose card matches the instance is used — same network, order mode and size first,
+then a general (multi-setting) one — and the choice is printed on stderr.
+
+PPO without masking may pick an infeasible action; the simulator would strand the truck, which the
+runner does not allow, so the policy takes its most probable feasible action instead and counts
+the override in `deviations` (reported as plan_deviations).
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..errors import InstanceError
+from ..policies.base import Decision
+
+# torch, numpy and the networks are imported where they are used, so that registering these
+# policies (done for every `etruck` command) costs nothing until one is asked for.
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+
+
+def models_dir() -> Path:
+    return Path(os.environ.get("ETRUCK_MODELS", MODELS_DIR))
+
+
+def parse_arg(arg: str | None) -> tuple[str | None, bool]:
+    """'PATH', 'sample', 'PATH,greedy' → (path or None, greedy)."""
+    path, greedy = None, True
+    for tok in (arg or "").split(","):
+        tok = tok.strip()
+        if not tok:
+            continue
+        if tok in ("greedy", "deterministic"):
+            greedy = True
+        elif tok in ("sample", "sampling", "stochastic"):
+            greedy = False
+        else:
+            path = tok
+    return path, greedy
+
+
+def instance_key(inst: Any) -> dict | None:
+    """What a card is matched on: network name, order mode, fleet size, stops per truck."""
+    if inst is None:
+        return None
+    from .graphppo import network_name
+
+    return {"network": network_name(inst.network_path), "mode": inst.trucks[0].order if inst.trucks else "sequential",
+            "trucks": len(inst.trucks), "stops": inst.max_stops}
+
+
+def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, str]:
+    """The shipped checkpoint of `method` that fits `inst` best, and why it was chosen."""
+    cands = []
+    for p in sorted(models_dir().glob("*.pt")):
+        try:
+            card = json.loads(p.with_suffix(".json").read_text())
+        except (OSError, json.JSONDecodeError):
+            card = None
+        if not card or card.get("method") != method:
+            continue
+        if compatible is not None and not compatible(card):
+            continue
+        cands.append((p, card))
+    if not cands:
+        raise InstanceError("--policy", method, f"no shipped {method} checkpoint in {models_dir()} fits; "
+                                                f"train one with `etruck train --method {method}` or give {method}:PATH")
+    key = instance_key(inst)
+
+    def rank(pc: tuple[Path, dict]) -> tuple:
+        card = pc[1]
+        if key is None:
+            return (card.get("general", False), card.get("steps", 0))
+        net = card.get("network") == key["network"]
+        mode = key["mode"] in card.get("mode", [])
+        size = any(t == key["trucks"] and s == key["stops"]
+                   for t, s in zip(card.get("trucks", []), card.get("stops", [])))
+        general = bool(card.get("general", False))
+        exact = net and mode and size
+        return (exact and not general, exact, net and mode and general, mode and general, mode and size,
+                mode, net, general, card.get("steps", 0))
+
+    best = max(cands, key=rank)
+    card = best[1]
+    if key is None:
+        why = "no instance given"
+    else:
+        r = rank(best)
+        why = ("card matches network, mode and size" if r[1] else "general checkpoint for this network and mode" if r[2]
+               else "general checkpoint for this mode" if r[3] else "closest card")
+    return best[0], f"{why}: {card.get('setting')} on {card.get('network')}"
+
+
+def _one_thread(torch: Any) -> None:
+    """Inference works on tiny tensors, one decision at a time: intra-op threads only add
+    synchronisation (on a loaded machine index_add_ with 2 threads took 9 ms instead of 20 µs)."""
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+# ------------------------------------------------------------------------------------ GraphPPO
+
+class GraphPPOPolicy:
+    """The GraphPPO actor: greedy (argmax) or sampling over the feasible actions only."""
+
+    name = "graphppo"
+
+    def __init__(self, model: Any, greedy: bool = True, seed: int = 0, path: str | None = None):
+        import torch
+
+        from .graph_net import choose
+        from .graph_obs import collate
+
+        self._torch, self._choose, self._collate = torch, choose, collate
+        _one_thread(torch)
+        self.model = model.eval()
+        self.greedy = greedy
+        self.seed = seed
+        self.path = path
+        self._sim = None
+        self._inst = None
+        self.builder = None
+        self.gen = torch.Generator().manual_seed(seed)
+
+    def reset(self, sim: Any, seed: int) -> None:
+        self._bind(sim)
+        self.gen = self._torch.Generator().manual_seed((self.seed * 1_000_003 + int(seed)) & (2**63 - 1))
+
+    def _bind(self, sim: Any) -> None:
+        if sim is not self._sim or sim.instance is not self._inst:
+            from .graph_obs import GraphBuilder
+
+            self._sim, self._inst = sim, sim.instance
+            self.builder = GraphBuilder(sim)
+
+    def distribution(self, sim: Any) -> dict[int, float]:
+        """π(a | s) over the feasible actions of the current decision."""
+        torch = self._torch
+        self._bind(sim)
+        g = self.builder.build()
+        with torch.inference_mode():
+            logits, _ = self.model(self._collate([g]), value=False)
+        p = torch.softmax(logits[0, :len(g.actions)], dim=0).tolist()
+        return dict(zip(g.actions.tolist(), p))
+
+    def act(self, decision: Decision) -> int:
+        self._bind(decision.sim)
+        g = self.builder.build()
+        if len(g.actions) == 1:
+            return int(g.actions[0])
+        with self._torch.inference_mode():
+            logits, _ = self.model(self._collate([g]), value=False)
+            slot = int(self._choose(logits, self.greedy, self.gen)[0])
+        return int(g.actions[slot])
+
+
+def load_graphppo(path: str | os.PathLike, greedy: bool = True, seed: int = 0) -> GraphPPOPolicy:
+    from .graphppo import load_model
+
+    model, _ = load_model(path)
+    return GraphPPOPolicy(model, greedy, seed, str(path))
+
+
+# ------------------------------------------------------------------------------------ SB3 nets
+
+class SB3Policy:
+    """A Stable-Baselines3 PPO / MaskablePPO actor on the flat observation."""
+
+    def __init__(self, method: str, net: Any, layout: dict, greedy: bool = True, seed: int = 0,
+                 path: str | None = None):
+        import numpy as np
+        import torch
+
+        _one_thread(torch)
+        self._np = np
+        self.name = method
+        self.method = method
+        self.net = net.eval()
+        self.layout = layout
+        self.greedy = greedy
+        self.seed = seed
+        self.path = path or method
+        self.deviations = 0
+        self._sim = None
+        self._inst = None
+        self.observer = None
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, sim: Any, seed: int) -> None:
+        self._bind(sim)
+        self.deviations = 0
+        self.rng = self._np.random.default_rng((self.seed * 1_000_003 + int(seed)) & (2**63 - 1))
+
+    def _bind(self, sim: Any) -> None:
+        if sim is not self._sim or sim.instance is not self._inst:
+            from ..sim.observation import FlatObserver
+            from .checkpoint import check_layout
+            from .sb3_baselines import flat_layout
+
+            check_layout(self.path, self.layout, flat_layout(sim))
+            self._sim, self._inst = sim, sim.instance
+            self.observer = FlatObserver(sim)
+
+    def act(self, decision: Decision) -> int:
+        import torch
+
+        np = self._np
+        self._bind(decision.sim)
+        obs = self.observer.observe()
+        mask = self.observer.mask
+        with torch.no_grad():
+            o = torch.as_tensor(obs).unsqueeze(0)
+            if self.method == "maskppo":
+                dist = self.net.get_distribution(o, action_masks=mask[None])
+            else:
+                dist = self.net.get_distribution(o)
+            logits = dist.distribution.logits[0].double().numpy()
+        if self.greedy:
+            a = int(np.argmax(logits))
+        else:
+            p = np.exp(logits - logits.max())
+            a = int(self.rng.choice(len(p), p=p / p.sum()))
+        feasible = decision.actions
+        if a not in feasible:
+            self.deviations += 1
+            a = max(feasible, key=lambda x: logits[x])
+        return a
+
+
+def load_sb3(method: str, path: str | os.PathLike, greedy: bool = True, seed: int = 0) -> SB3Policy:
+    from .checkpoint import load_checkpoint
+    from .sb3_baselines import build_net
+
+    data = load_checkpoint(path, method=method)
+    net = build_net(method, data["layout"], path)
+    from .checkpoint import load_state
+
+    load_state(net, data["model"], path)
+    return SB3Policy(method, net, data["layout"], greedy, seed, str(path))
+
+
+# ------------------------------------------------------------------------------------ registry
+
+def _factory(method: str):
+    def make(instance: Any, arg: str | None, seed: int):
+        path, greedy = parse_arg(arg)
+        if path is None:
+            compatible = None
+            if method != "graphppo" and instance is not None:
+                from .sb3_baselines import flat_layout_of_instance
+
+                want = flat_layout_of_instance(instance)
+                compatible = lambda card: card.get("flat_layout") == want  # noqa: E731
+            p, why = choose_checkpoint(method, instance, compatible)
+            sys.stderr.write(f"{method}: using {p} ({why})\n")
+            path = str(p)
+        if method == "graphppo":
+            return load_graphppo(path, greedy, seed)
+        return load_sb3(method, path, greedy, seed)
+
+    return make
+
+
+def register_learned_policies() -> None:
+    """Register graphppo / maskppo / ppo with the policy registry (`--policy NAME[:ARG]`)."""
+    from ..policies.registry import register_policy
+
+    for m in ("graphppo", "maskppo", "ppo"):
+        register_policy(m, _factory(m))
