@@ -6,7 +6,7 @@ segments in full rather than by the symmetric delta formula.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Iterator, Sequence
 
 Matrix = Sequence[Sequence[float]]
 
@@ -34,53 +34,45 @@ def nearest_neighbour(m: Matrix, start: int, stops: Sequence[int]) -> list[int]:
     return tour
 
 
-def two_opt(m: Matrix, start: int, tour: list[int], end: int | None, max_passes: int = 50) -> list[int]:
-    """First-improvement 2-opt (segment reversal), at most `max_passes` sweeps."""
+def _first_improvement(m: Matrix, start: int, tour: list[int], end: int | None,
+                       neighbours: Callable[[list[int]], Iterator[list[int]]], max_passes: int) -> list[int]:
+    """Take the first neighbour that shortens the tour, restart; stop after a pass without one."""
     best = list(tour)
     best_cost = tour_cost(m, start, best, end)
     for _ in range(max_passes):
-        improved = False
-        n = len(best)
-        for i in range(n - 1):
-            for j in range(i + 1, n):
-                cand = best[:i] + best[i:j + 1][::-1] + best[j + 1:]
-                c = tour_cost(m, start, cand, end)
-                if c < best_cost - 1e-12:
-                    best, best_cost, improved = cand, c, True
-                    break
-            if improved:
+        for cand in neighbours(best):
+            c = tour_cost(m, start, cand, end)
+            if c < best_cost - 1e-12:
+                best, best_cost = cand, c
                 break
-        if not improved:
+        else:
             break
     return best
+
+
+def _reversals(t: list[int]) -> Iterator[list[int]]:
+    for i in range(len(t) - 1):
+        for j in range(i + 1, len(t)):
+            yield t[:i] + t[i:j + 1][::-1] + t[j + 1:]
+
+
+def _segment_moves(t: list[int]) -> Iterator[list[int]]:
+    for length in (1, 2, 3):
+        for i in range(len(t) - length + 1):
+            seg, rest = t[i:i + length], t[:i] + t[i + length:]
+            for k in range(len(rest) + 1):
+                if k != i:
+                    yield rest[:k] + seg + rest[k:]
+
+
+def two_opt(m: Matrix, start: int, tour: list[int], end: int | None, max_passes: int = 50) -> list[int]:
+    """First-improvement 2-opt (segment reversal), at most `max_passes` sweeps."""
+    return _first_improvement(m, start, tour, end, _reversals, max_passes)
 
 
 def or_opt(m: Matrix, start: int, tour: list[int], end: int | None, max_passes: int = 50) -> list[int]:
     """Move segments of 1–3 stops to another position while that shortens the tour."""
-    best = list(tour)
-    best_cost = tour_cost(m, start, best, end)
-    for _ in range(max_passes):
-        improved = False
-        n = len(best)
-        for length in (1, 2, 3):
-            for i in range(n - length + 1):
-                seg = best[i:i + length]
-                rest = best[:i] + best[i + length:]
-                for k in range(len(rest) + 1):
-                    if k == i:
-                        continue
-                    cand = rest[:k] + seg + rest[k:]
-                    c = tour_cost(m, start, cand, end)
-                    if c < best_cost - 1e-12:
-                        best, best_cost, improved = cand, c, True
-                        break
-                if improved:
-                    break
-            if improved:
-                break
-        if not improved:
-            break
-    return best
+    return _first_improvement(m, start, tour, end, _segment_moves, max_passes)
 
 
 def nn_2opt(m: Matrix, start: int, stops: Sequence[int], end: int | None) -> list[int]:
