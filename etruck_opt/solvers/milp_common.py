@@ -1257,6 +1257,34 @@ def blocked_intervals(ctx: Ctx, sols: dict[int, dict], truck: int, tol: float = 
     return out
 
 
+def _prioritised(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, deadline: float,
+                 repaired: set) -> int:
+    """Re-plan every charging truck in the order of its first planned charge, around the visits of
+    the trucks already re-planned (no queue; else wait behind trucks already there). Returns the
+    number of trucks re-planned."""
+    order = sorted((min(S for _, S, _, _ in s["visits"]), t) for t, s in sols.items() if s["visits"])
+    fixed: dict[int, dict] = {t: s for t, s in sols.items() if not s["visits"]}
+    n = 0
+    for _, t in order:
+        if time.perf_counter() >= deadline:
+            fixed[t] = sols[t]
+            continue
+        spec = _widen(ctx, by_index[t], None) or by_index[t]
+        by_index[t] = spec
+        blocked = blocked_intervals(ctx, fixed, t)
+        if blocked:
+            for wait_ok in (False, True):
+                model = Model(ctx, [_with_blocked(spec, blocked, wait_ok)], [], settings)
+                r = model.solve(max(0.5, min(deadline - time.perf_counter(), 0.05 * settings.time_limit + 1.0)))
+                if r["status"] in ("optimal", "feasible"):
+                    sols[t] = model.extract()[0]
+                    repaired.add(t)
+                    n += 1
+                    break
+        fixed[t] = sols[t]
+    return n
+
+
 ALTERNATIVES = 3  # dominated single-charger detours offered to trucks that meet a full station
 
 
@@ -1378,6 +1406,8 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
             return done("time_limit", f"no plan for truck {inst.trucks[spec.index].id} within the time limit")
         sols[spec.index] = model.extract()[0]
         comp_res[spec.index] = r
+    dbs = [r["bound"] for r in comp_res.values()]
+    decoupled_bound = sum(dbs) if all(b is not None for b in dbs) else None  # valid for the fleet
     # ---- fleet port capacity: exact lazy disjunctions for small conflict sets, repair otherwise
     pairs_of: dict[int, set] = {}
     reason = ""
@@ -1399,6 +1429,13 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
                 reason = f"time limit: {len(conflicts)} station(s) still over capacity (the simulator will queue)"
                 break
             rounds += 1
+            involved = set().union(*(ts for _, ts in conflicts))
+            if rounds == 1 and len(involved) > 2 * settings.max_exact:
+                # heavy contention: prioritised planning — trucks in order of their first charge,
+                # each re-planned around the visits of the trucks already fixed (queue-free)
+                n_repairs += _prioritised(ctx, by_index, sols, settings, deadline, repaired)
+                n_solves += len(involved)
+                continue
             for _, trucks in conflicts:  # contended trucks may also use dominated stations
                 for t_ in trucks:
                     if t_ not in widened:
@@ -1436,7 +1473,7 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
             for comp in sorted(exact):
                 mem = [by_index[t] for t in members_of(comp)]
                 model = Model(ctx, mem, sorted(pairs_of.get(comp, ())), settings)
-                cap_s = max(2.0, 0.1 * settings.time_limit)  # an exact component may not eat the budget
+                cap_s = max(5.0, 0.25 * settings.time_limit)  # an exact component may not eat the budget
                 r = model.solve(max(min(deadline - time.perf_counter(), cap_s), 0.5))
                 n_solves += 1
                 if r["status"] == "infeasible":
@@ -1484,7 +1521,9 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
     # ---- totals
     obj = sum(sols[s.index]["finish"] for s in specs)
     bounds = [r["bound"] for r in comp_res.values()]
-    bound = min(obj, sum(bounds)) if all(b is not None for b in bounds) else None
+    bound = sum(bounds) if all(b is not None for b in bounds) else None
+    if bound is not None or decoupled_bound is not None:
+        bound = min(obj, max(b for b in (bound, decoupled_bound) if b is not None))
     exact_all = all(r["status"] == "optimal" for r in comp_res.values()) and not repaired and not reason
     gap_ok = bound is not None and obj - bound <= settings.mip_gap * max(1e-9, abs(obj)) + 1e-9
     status = "optimal" if (exact_all or gap_ok) and not reason else "feasible"

@@ -36,6 +36,7 @@ class MilpReplan:
         self._inst = None
         self._fallback = FleetHeuristic()
         self._planned_charge: dict[int, float] = {}
+        self._reservations: dict[int, list] = {}
 
     def reset(self, sim: Any, seed: int) -> None:
         if self._inst is not sim.instance:
@@ -43,6 +44,7 @@ class MilpReplan:
             self._ctx = Ctx(sim.instance, self.settings)
         self.deviations = 0
         self._planned_charge = {}
+        self._reservations = {}
 
     # ------------------------------------------------------------------ station knowledge
     def _port_free_times(self, sim: Any, me: int) -> dict[int, float]:
@@ -67,6 +69,45 @@ class MilpReplan:
                 out[k] = free
         return out
 
+    def _blocked(self, sim: Any, me: int) -> dict[int, list]:
+        """Charger → intervals with no free port: now until a port frees (occupancy, queues), and
+        where the other trucks' latest plans hold every port (their charging reservations)."""
+        from ..sim.engine import CHARGING, DONE, WAITING
+
+        t = sim.t
+        free = self._port_free_times(sim, me)
+        ivs: dict[int, list] = {}
+        for j, res in self._reservations.items():
+            if j == me or sim.status[j] >= DONE:
+                continue
+            here = sim.port[j] if sim.port[j] >= 0 else (sim.charger_at[sim.node[j]]
+                                                         if sim.status[j] == WAITING else -1)
+            for c, S, E in res:
+                if E <= t + 1e-9:
+                    continue
+                if c == here and S <= t + 1e-9 + (sim.act_end[j] - t if sim.status[j] == CHARGING else 0.0):
+                    continue  # already counted as occupancy
+                ivs.setdefault(c, []).append((max(S, t), E))
+        out: dict[int, list] = {}
+        for c, lst in ivs.items():
+            P = sim.ports[c]
+            busy = sum(1 for j in range(sim.n_trucks) if j != me and sim.port[j] == c)
+            ev = sorted([(S, 1) for S, _ in lst] + [(E, -1) for _, E in lst], key=lambda r: (r[0], r[1]))
+            cnt, start, blocks = 0, None, []
+            for tm, d in ev:
+                cnt += d
+                if cnt >= max(1, P - (busy if tm <= t + 1e-9 else 0)) and start is None:
+                    start = tm
+                elif cnt < P and start is not None:
+                    if tm > start + 1e-9:
+                        blocks.append((start, tm))
+                    start = None
+            if blocks:
+                out[c] = blocks
+        for c, f in free.items():
+            out.setdefault(c, []).append((t - 1.0, f))
+        return out
+
     # ------------------------------------------------------------------ act
     def act(self, decision: Any) -> Any:
         from .milp_flexible import flexible_spec
@@ -88,9 +129,9 @@ class MilpReplan:
                         start_charger=k_here if can_charge else -1)
         if spec is None or spec.empty:
             return self._fall_back(decision)
-        free = self._port_free_times(sim, i)
-        if free:
-            spec.blocked = {k: [(t - 1.0, f)] for k, f in free.items()}
+        blocked = self._blocked(sim, i)
+        if blocked:
+            spec.blocked = blocked
             spec.wait_ok = True
         spec.horizon = max(spec.horizon, t + 1.0)
         model = Model(ctx, [spec], [], self.settings)
@@ -99,6 +140,8 @@ class MilpReplan:
         if r["status"] not in ("optimal", "feasible"):
             return self._fall_back(decision)
         sol = model.extract()[0]
+        # what this truck now intends: its future charging visits (model times)
+        self._reservations[i] = [(c, S, E) for c, S, E, _ in sol["visits"] if E > S + 1e-9]
         acts = _actions(ctx, spec, sol)
         if _repair(ctx, spec, acts, False):
             return self._fall_back(decision)
