@@ -19,7 +19,7 @@ from .charging import ChargingCurve
 from .errors import InstanceError
 from .network import Network, load_network_ref, network_from_json, synthetic
 from .uncertainty import EnergyNoise, TravelNoise, Uncertainty, UnloadingNoise
-from .util import atomic_write_text
+from .util import atomic_write_text, read_json
 
 SCHEMA_PATH = Path(__file__).with_name("schema") / "instance.schema.json"
 FORMAT = "etruck-opt/instance"
@@ -107,16 +107,7 @@ class Instance:
 
 def load_instance(path: str | os.PathLike) -> Instance:
     """Read, validate and build an instance; raises InstanceError naming file, field and reason."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InstanceError(path, "(file)", exc.strerror or str(exc)) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InstanceError(path, "(file)", f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
-    return instance_from_json(data, path)
+    return instance_from_json(read_json(path), Path(path))
 
 
 def instance_from_json(data: Any, source: str | os.PathLike = "<instance>") -> Instance:

@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InstanceError
-from .util import atomic_write_text
+from .util import atomic_write_text, read_json
 
 FORMAT = "etruck-opt/plan"
 STATUSES = ("optimal", "feasible", "infeasible", "time_limit")
@@ -150,16 +150,7 @@ class Plan:
 
     @staticmethod
     def load(path: str | os.PathLike) -> "Plan":
-        p = Path(path)
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise InstanceError(p, "(file)", exc.strerror or str(exc)) from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InstanceError(p, "(file)", f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
-        return _plan_from_json(data, str(p))
+        return _plan_from_json(read_json(path), str(path))
 
 
 def _num_out(x: float | None) -> float | None:
