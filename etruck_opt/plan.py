@@ -276,18 +276,9 @@ class PlanFollower:
         return sim.bmin[i] + max(0.0, sim.alpha * e) + _MARGIN_KWH
 
     def _drive(self, sim: Any, i: int, v: int, acts: list[int]) -> Any:
-        sp = sim.space
-        k = sim.charger_at[v]
-        if k >= 0 and k in acts:
-            return k
-        rem = sim.remaining[i]
-        if v in rem and (not sim.flexible[i] and rem[0] == v or sim.flexible[i]):
-            a = sp.n_chargers + sim.stops[i].index(v)
-            if a in acts:
-                return a
-        if v == sim.end_node[i] and not rem and sp.end_action in acts:
-            return sp.end_action
-        return ("drive", v)
+        from .sim.actions import drive_action  # plan.py stays importable without the simulator
+
+        return drive_action(sim, i, v, acts)
 
     def _charge(self, sim: Any, i: int, hours: float, acts: list[int], discrete_only: bool) -> Any:
         sp = sim.space

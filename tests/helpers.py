@@ -134,3 +134,16 @@ def trace_trips(sim) -> list[tuple]:
         if ev in ("decide", "arrive"):
             last_node[tid] = node
     return out
+
+
+def follow_plan(inst, plan, trace: bool = False):
+    """Execute a plan with PlanFollower in the deterministic simulator (the run loop of
+    etruck_opt.sim.runner, which sends ("charge", h) / ("drive", v) to step_charge / step_drive)."""
+    from etruck_opt.plan import PlanFollower
+    from etruck_opt.sim.engine import Simulator
+    from etruck_opt.sim.runner import run_episode
+
+    sim = Simulator(inst.deterministic(), trace=trace)
+    follower = PlanFollower(plan)
+    run_episode(sim, follower, 0)
+    return sim, follower

@@ -7,32 +7,20 @@ import time
 
 import pytest
 
-from etruck_opt.plan import PlanFollower
-from etruck_opt.policies.base import Decision
-from etruck_opt.sim.engine import Simulator
 from etruck_opt.solvers import METHODS, solve_instance
 from etruck_opt.solvers import tsp
 from etruck_opt.solvers.heuristics import Problem, RouteCost, assign_routes
 from etruck_opt.solvers.register_heuristics import register
 from helpers import build, charger, instance_dict, line_network, random_instance, truck
+from helpers import follow_plan
 
 register()
 METHOD_NAMES = ("nn2opt", "nn2opt+", "ortools", "construct")
 
 
 def run_plan(inst, plan):
-    """Execute the plan with PlanFollower, noise off (the issue's run loop)."""
-    sim = Simulator(inst.deterministic(), deterministic=True)
-    follower = PlanFollower(plan)
-    sim.reset(0)
-    follower.reset(sim, 0)
-    while not sim.done:
-        a = follower.act(Decision(sim))
-        if isinstance(a, tuple):
-            (sim.step_charge if a[0] == "charge" else sim.step_drive)(a[1])
-        else:
-            sim.step(a)
-    return sim, follower
+    """Execute the plan with PlanFollower, noise off."""
+    return follow_plan(inst, plan)
 
 
 def assert_executes_as_predicted(inst, plan):

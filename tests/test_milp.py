@@ -8,11 +8,9 @@ import pytest
 from etruck_opt.charging import ChargingCurve
 from etruck_opt.errors import SolverError
 from etruck_opt.instance import instance_from_json
-from etruck_opt.plan import PlanFollower
-from etruck_opt.policies.base import Decision
-from etruck_opt.sim.engine import Simulator
 from etruck_opt.solvers import solve_instance
 from etruck_opt.solvers.pwl import curve_pwl, max_energy_error_kwh
+from helpers import follow_plan
 
 
 def network(names, time, energy):
@@ -45,18 +43,8 @@ LINE = network(["s", "c", "d"],
 
 
 def run(inst, plan):
-    """Follow the plan in the deterministic simulator (the run-loop pattern); metrics + trace."""
-    sim = Simulator(inst.deterministic(), trace=True)
-    fol = PlanFollower(plan)
-    sim.reset(0)
-    fol.reset(sim, 0)
-    while not sim.done:
-        a = fol.act(Decision(sim))
-        if isinstance(a, tuple):
-            (sim.step_charge if a[0] == "charge" else sim.step_drive)(a[1])
-        else:
-            sim.step(a)
-    return sim, fol
+    """Follow the plan in the deterministic simulator; (simulator with trace, follower)."""
+    return follow_plan(inst, plan, trace=True)
 
 
 def assert_agrees(inst, plan, tol=1e-6):

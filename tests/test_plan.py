@@ -5,11 +5,11 @@ import pytest
 
 from etruck_opt.errors import InstanceError
 from etruck_opt.instance import instance_from_json
-from etruck_opt.plan import Plan, PlanFollower, Step, TruckRoute
-from etruck_opt.policies.base import Decision
+from etruck_opt.plan import Plan, Step, TruckRoute
 from etruck_opt.policies.registry import load_policy
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.sim.runner import run_episode
+from helpers import follow_plan
 
 
 def tiny(ports=1, trucks=1):
@@ -39,16 +39,7 @@ SAFE = [GOOD[0], Step("charge", "c", 1.1, 95.0, 2.1, target_kwh=95.0), Step("dri
 
 
 def follow(inst, plan):
-    sim = Simulator(inst.deterministic())
-    fol = PlanFollower(plan)
-    sim.reset(0)
-    fol.reset(sim, 0)
-    while not sim.done:
-        a = fol.act(Decision(sim))
-        if isinstance(a, tuple):
-            (sim.step_charge if a[0] == "charge" else sim.step_drive)(a[1])
-        else:
-            sim.step(a)
+    sim, fol = follow_plan(inst, plan)
     return sim.metrics(), fol
 
 

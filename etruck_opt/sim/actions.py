@@ -175,3 +175,20 @@ def feasible_actions(sim: Any, i: int) -> list[int]:
     sim.est_energy = eb
     sim.est_time = et
     return acts
+
+
+def drive_action(sim: Any, i: int, v: int, acts: list[int]) -> Any:
+    """Truck i should drive to node v: the offered action that does it, else ("drive", v) for
+    Simulator.step_drive (a node the screening does not offer)."""
+    sp = sim.space
+    k = sim.charger_at[v]
+    if k >= 0 and k in acts:
+        return k
+    rem = sim.remaining[i]
+    if v in rem:
+        a = sp.n_chargers + sim.stops[i].index(v)
+        if a in acts:  # sequential trucks are offered only their next stop
+            return a
+    if v == sim.end_node[i] and not rem and sp.end_action in acts:
+        return sp.end_action
+    return ("drive", v)

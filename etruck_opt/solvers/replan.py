@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..policies.heuristic import FleetHeuristic
+from ..sim.actions import drive_action
 from .milp_common import Ctx, Model, Settings, _actions, _repair
 
 DEFAULT_CHARGE_ESTIMATE_H = 1.0
@@ -171,26 +172,11 @@ class MilpReplan:
         v = first[1]
         if v == n or not sim.alpha * sim.en[n][v] < b - sim.bmin[i]:
             return self._fall_back(decision)
-        return _drive_action(sim, i, v, decision.actions)
+        return drive_action(sim, i, v, decision.actions)
 
     def _fall_back(self, decision: Any) -> Any:
         self.deviations += 1
         return self._fallback.act(decision)
-
-
-def _drive_action(sim: Any, i: int, v: int, acts: list[int]) -> Any:
-    sp = sim.space
-    k = sim.charger_at[v]
-    if k >= 0 and k in acts:
-        return k
-    rem = sim.remaining[i]
-    if v in rem:
-        a = sp.n_chargers + sim.stops[i].index(v)
-        if a in acts:
-            return a
-    if v == sim.end_node[i] and not rem and sp.end_action in acts:
-        return sp.end_action
-    return ("drive", v)
 
 
 def replan_policy(instance: Any = None, arg: str | None = None, seed: int = 0) -> MilpReplan:
