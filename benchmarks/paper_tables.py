@@ -1,7 +1,8 @@
 """Regenerate the paper's three result tables on the California network with our methods.
 
     python benchmarks/paper_tables.py -o paper_tables.md [--methods heuristic,random] [--scenarios 200]
-        [--scenarios-1t20s 100] [--settings 1T3S,5T3S,10T3S,30T3S,50T3S,100T3S] [--workers 2]
+        [--scenarios-1t20s 100] [--settings 1T3S,5T3S,10T3S,30T3S,50T3S,100T3S] [--scenarios-at 100T3S=20]
+        [--workers 2]
         [--backend processes|ray] [--network DIR] [--results-dir DIR] [--reference milp]
 
 Tables (markdown, each with the paper's published figures beside ours, from PAPER_FACTS.md):
@@ -68,29 +69,46 @@ LABEL_TO_METRIC = {
 }
 
 
-def run_table(name: str, settings: list[str], methods: list[str], scenarios: int, args: argparse.Namespace,
-              log: list[str]):
-    """Evaluate each method on the settings (one results file per table); returns rows and n/a notes."""
+def run_table(name: str, settings: list[str], methods: list[str], counts: dict[str, int], args: argparse.Namespace,
+              log: list[str], file: str | None = None):
+    """Evaluate each method on each setting with that setting's number of scenarios (`counts`), into
+    one resumable results file (`file`, default the table's name: tables 1 and 2 share theirs, so
+    10T3S runs once); returns the rows and the n/a notes."""
     import pandas as pd
 
-    out = Path(args.results_dir) / f"{name}.parquet"
+    out = Path(args.results_dir) / f"{file or name}.parquet"
     parts, skipped, timings = [], {}, {}
     for m in methods:
         t0 = time.perf_counter()
         try:
-            rows = evaluate(settings, [m], scenarios=scenarios, seed=args.seed, workers=args.workers,
-                            backend=args.backend, network=str(args.network), output=out, progress=None)
+            for s in settings:
+                parts.append(evaluate([s], [m], scenarios=counts[s], seed=args.seed, workers=args.workers,
+                                      backend=args.backend, network=str(args.network), output=out, progress=None))
         except (InstanceError, SolverError, RuntimeError) as exc:
             skipped[m] = str(exc).splitlines()[0][:200]
             print(f"{name}: {m}: not applicable: {skipped[m]}", file=sys.stderr)
             continue
         timings[m] = time.perf_counter() - t0
-        parts.append(rows)
-        print(f"{name}: {m}: {len(rows)} rows in {timings[m]:.1f} s", file=sys.stderr)
+        print(f"{name}: {m}: done in {timings[m]:.1f} s", file=sys.stderr)
     log.append(f"- {name}: " + ", ".join(f"{m} {t:.1f} s" for m, t in timings.items()) +
                f" (wall time with {args.workers} worker{'s' * (args.workers > 1)}, resumed rows not re-run)")
     rows = pd.concat(parts, ignore_index=True) if parts else None
+    if rows is not None and skipped:
+        rows = rows[~rows["method"].isin(list(skipped))]
     return rows, skipped
+
+
+def scenario_counts(settings: list[str], default: int, spec: str | None) -> dict[str, int]:
+    """'30T3S=50,100T3S=10' → per-setting scenario counts (others: `default`)."""
+    counts = {s: default for s in settings}
+    for part in (spec or "").split(","):
+        if not part.strip():
+            continue
+        key, _, val = part.partition("=")
+        if not val.strip().isdigit() or int(val) < 1:
+            raise SystemExit(f"--scenarios-at: {part!r} is not SETTING=N with N ≥ 1")
+        counts[key.strip()] = int(val)
+    return counts
 
 
 def with_paper(header: list[str], rows: list[list], paper: dict[str, tuple[str, ...]]) -> tuple[list[str], list[list]]:
@@ -118,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--methods-1t20s", help="methods for 1T20S (default: --methods)")
     p.add_argument("--scenarios", type=int, default=200)
     p.add_argument("--scenarios-1t20s", type=int, default=100)
+    p.add_argument("--scenarios-at", help="per-setting scenario counts for table 2, e.g. 50T3S=50,100T3S=20 "
+                   "(the large fleets cost the MILP minutes per scenario)")
     p.add_argument("--settings", default=",".join(FLEET_SETTINGS))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2)
@@ -143,15 +163,17 @@ def main(argv: list[str] | None = None) -> int:
              "figures (its tables, as in PAPER_FACTS.md) after them (`·`: not published). Std: sample std over scenarios."]
 
     if "detail" not in skip:
-        rows, skipped = run_table("10T3S", ["10T3S"], methods, args.scenarios, args, log)
+        rows, skipped = run_table("10T3S", ["10T3S"], methods, {"10T3S": args.scenarios}, args, log, file="fleet")
         parts.append(f"## Table 1: 10T3S, {args.scenarios} scenarios")
         if rows is not None:
             header, body = with_paper(*metric_table(rows, "10T3S", args.reference), PAPER_10T3S)
             parts.append(render(header, body) + skipped_note(skipped))
 
     if "scales" not in skip:
-        rows, skipped = run_table("scales", settings, methods, args.scenarios, args, log)
-        parts.append(f"## Table 2: fleet scales, {args.scenarios} scenarios per setting\n\n"
+        counts = scenario_counts(settings, args.scenarios, args.scenarios_at)
+        rows, skipped = run_table("scales", settings, methods, counts, args, log, file="fleet")
+        per = ", ".join(f"{s} {counts[s]}" for s in settings)
+        parts.append(f"## Table 2: fleet scales; scenarios per setting: {per}\n\n"
                      "Normalized reward (per scenario reward / reference reward, averaged) ± std (success %).")
         if rows is not None:
             header, body = settings_table(rows, args.reference)
@@ -163,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
                          "paper, in its text: 10T3S Math. Opt. 54.0, GraphPPO 26.5):\n\n" + render(header, body))
 
     if "1t20s" not in skip:
-        rows, skipped = run_table("1T20S", ["1T20S"], methods_1t20s, args.scenarios_1t20s, args, log)
+        rows, skipped = run_table("1T20S", ["1T20S"], methods_1t20s, {"1T20S": args.scenarios_1t20s}, args, log)
         parts.append(f"## Table 3: 1T20S (flexible order, return to depot), {args.scenarios_1t20s} scenarios")
         if rows is not None:
             header, body = with_paper(*metric_table(rows, "1T20S", args.reference), PAPER_1T20S)

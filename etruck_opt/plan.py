@@ -239,6 +239,19 @@ class PlanFollower:
         self._ptr: list[int] = []
         self._sim: Any = None
 
+    @property
+    def last_stats(self) -> dict:
+        """The plan's own figures for evaluation rows: status, objective, bound, gap, solve time and
+        the predicted waiting / total hours (to set beside the realised ones)."""
+        p = self.plan
+        out = {"plan_status": p.status, "plan_objective": p.objective, "plan_bound": p.bound, "plan_gap": p.gap,
+               "plan_runtime_s": p.runtime_s}
+        if p.routes:
+            tot = p.predicted_totals()
+            out["planned_waiting_time_h"] = tot["waiting_time_h"]
+            out["planned_total_time_h"] = tot["total_time_h"]
+        return out
+
     # ------------------------------------------------------------------ episode
     def reset(self, sim: Any, seed: int) -> None:
         inst = sim.instance

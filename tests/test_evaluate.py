@@ -160,6 +160,16 @@ def test_policy_stats_become_columns(tmp_path):
     assert set(df["status"]) == {"optimal"} and list(df["stat_reward"]) == [1.0] * 3
 
 
+def test_planner_rows_carry_the_plan_figures():
+    """A plan-following method reports its plan's status, solve time and predicted totals; with the
+    noise off the realised total time is the predicted one."""
+    df = evaluate("2T2S", "nn2opt", scenarios=2, progress=False, deterministic=True)
+    assert set(df["plan_status"]) <= {"optimal", "feasible"}
+    assert (df["plan_runtime_s"] >= 0).all()
+    assert list(df["total_time_h"]) == pytest.approx(list(df["planned_total_time_h"]), rel=1e-6)
+    assert (df["planned_waiting_time_h"] >= 0).all()
+
+
 # ---------------------------------------------------------------------------- the report, by hand
 
 def hand_rows() -> pd.DataFrame:

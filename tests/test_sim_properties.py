@@ -398,6 +398,34 @@ def test_stranded_truck_fails_at_minimum_energy():
     assert failed > 0
 
 
+def _screening_trap() -> dict:
+    """S → D1 → D2 with chargers A (behind D1, near) and B (just before D2, out of reach from D1)."""
+    nodes = ["S", "D1", "D2", "A", "B"]
+    e = {("S", "D1"): 100, ("D1", "D2"): 160, ("D1", "A"): 30, ("A", "D1"): 30, ("D1", "B"): 150,
+         ("B", "D2"): 20, ("A", "D2"): 170, ("A", "B"): 140, ("B", "A"): 140}
+    ee = [[0.0 if u == v else float(e.get((u, v), 200.0)) for v in nodes] for u in nodes]
+    net = {"nodes": nodes, "energy_kwh": ee, "travel_time_h": [[x / 50.0 for x in row] for row in ee]}
+    return instance_dict(network=net, trucks=[truck("T0", "S", ["D1", "D2"], battery=250.0, min_energy=10.0)],
+                         chargers=[charger("A", 1), charger("B", 1)], uncertainty={"enabled": False},
+                         decision={"alpha": 1.2, "k_chg": 1, "require_reachable_charger": True})
+
+
+def test_charger_screening_offers_the_reachable_charger_that_admitted_the_delivery():
+    """k_chg = 1. After delivering at D1 the smallest-detour charger toward D2 is B (out of reach);
+    A is reachable, and it is what made D1 admissible (require_reachable_charger). The screening
+    ranks only reachable chargers, so A is offered and the truck is not stranded."""
+    d = _screening_trap()
+    sim = Simulator(build(d))
+    sim.reset(0)
+    C = sim.space.n_chargers
+    assert C in Decision(sim).actions  # drive to the first delivery
+    sim.step(C)
+    assert sim.node[0] == sim.instance.network.index["D1"]
+    assert Decision(sim).actions == [0]  # charger A only: D2 and B are out of reach
+    m = run_checked(_unlimited_steps(build(d)), "heuristic", 0).metrics()  # charges at A, then D2
+    assert m.success and m.charging_sessions == 1, m.trucks[0].fail_reason
+
+
 # ---------------------------------------------------------------- known bugs: truncation by the step limit
 
 def _two_trucks_sharing_a_stop(max_steps: int):

@@ -9,8 +9,15 @@ Action indices, for an instance with C chargers, at most D deliveries per truck 
 Feasibility: drive to v only if α·e(n, v) < b − b_min; deliveries are the next one (sequential)
 or any remaining one (flexible); with `require_reachable_charger` a delivery is offered only if,
 conservatively, a charger (or the end, or nothing) is still reachable after it; chargers are the
-k_chg with the smallest detour Δ = x(n,c) + x(c,r) − x(n,r) toward the reference stop r (x is
-energy or time per `detour_metric`); after charging the truck must leave.
+k_chg *reachable* ones (α·e < b − b_min) with the smallest detour Δ = x(n,c) + x(c,r) − x(n,r)
+toward the reference stop r (x is energy or time per `detour_metric`); after charging the truck
+must leave.
+
+Screening among the reachable chargers (rather than taking the k_chg smallest detours and then
+dropping the unreachable ones) keeps the two rules consistent: the charger that made a delivery
+admissible is still offered after it. With the other order, on California 10T3S 3 of 60 GraphPPO
+episodes stranded a truck at a delivery with "no feasible action" although a charger was in
+reach, and trucks could shuttle between two chargers whose screened sets held only each other.
 """
 from __future__ import annotations
 
@@ -89,7 +96,8 @@ class _Static:
         self.k = inst.decision.k_chg
         self.cache: dict[tuple[int, int], list[int]] = {}
 
-    def chargers_toward(self, n: int, r: int) -> list[int]:
+    def ranking(self, n: int, r: int) -> list[int]:
+        """Every charger other than n (finite detour), by increasing detour from n toward r."""
         key = (n, r)
         out = self.cache.get(key)
         if out is None:
@@ -99,8 +107,25 @@ class _Static:
             else:
                 det = m[n, cn] + m[cn, r] - m[n, r]
             order = np.argsort(det, kind="stable")
-            out = [int(k) for k in order if cn[k] != n and np.isfinite(det[k])][: self.k]
+            out = [int(k) for k in order if cn[k] != n and np.isfinite(det[k])]
             self.cache[key] = out
+        return out
+
+    def chargers_toward(self, n: int, r: int, en_row: Any = None, alpha: float = 1.0, avail: float = math.inf,
+                        charger_node: Any = None) -> list[int]:
+        """The k_chg chargers with the smallest detour; with `en_row` only the reachable ones,
+        α·en_row[node] < avail (avail = b − b_min)."""
+        rank = self.ranking(n, r)
+        if en_row is None:
+            return rank[: self.k]
+        out = []
+        if self.k <= 0:
+            return out
+        for k in rank:
+            if alpha * en_row[charger_node[k]] < avail:
+                out.append(k)
+                if len(out) == self.k:
+                    break
         return out
 
 
@@ -151,13 +176,12 @@ def feasible_actions(sim: Any, i: int) -> list[int]:
             acts.append(sp.end_action)
             eb.append(min(cap, b - e))
             et.append(t + tau_row[end])
-    for k in st.chargers_toward(n, ref):
-        v = sim.charger_node[k]
-        e = en_row[v]
-        if alpha * e < avail:
-            acts.append(k)
-            eb.append(min(cap, b - e))
-            et.append(t + tau_row[v])
+    cnode = sim.charger_node
+    for k in st.chargers_toward(n, ref, en_row, alpha, avail, cnode):
+        e = en_row[cnode[k]]
+        acts.append(k)
+        eb.append(min(cap, b - e))
+        et.append(t + tau_row[cnode[k]])
     kp = sim.port[i]
     if kp >= 0 and not sim.just_charged[i] and b < cap:
         table = sim.tables[i][kp]

@@ -44,8 +44,14 @@ class MilpReplan:
             self._inst = sim.instance
             self._ctx = Ctx(sim.instance, self.settings)
         self.deviations = 0
+        self.solves = 0
         self._planned_charge = {}
         self._reservations = {}
+
+    @property
+    def last_stats(self) -> dict:
+        """Re-solves of this episode (a fall-back to the fleet heuristic counts as a plan deviation)."""
+        return {"replan_solves": self.solves}
 
     # ------------------------------------------------------------------ station knowledge
     def _port_free_times(self, sim: Any, me: int) -> dict[int, float]:
