@@ -16,6 +16,7 @@ tour planner on a fleet) is listed as not applicable with its error. Results are
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -31,35 +32,10 @@ PAPER_COLUMNS = ("Math. Opt.", "Heuristic", "PPO", "MaskPPO", "GraphPPO")
 FLEET_SETTINGS = ("1T3S", "5T3S", "10T3S", "30T3S", "50T3S", "100T3S")
 
 # The paper's published figures (PAPER_FACTS.md), in the order of PAPER_COLUMNS.
-PAPER_10T3S = {
-    "reward": ("14582 ± 583", "11718 ± 2245", "1244 ± 2205", "14404 ± 721", "14574 ± 568"),
-    "success": ("95.5", "16.5", "0.0", "87.5", "95.0"),
-    "soc_at_finish": ("36.0", "14.6", "27.0", "50.1", "14.2"),
-    "deliveries": ("29.9", "27.4", "19.4", "29.7", "29.9"),
-    "charging_sessions": ("13.5", "9.2", "0.0", "11.4", "13.5"),
-    "charging_time_h": ("63.1", "28.4", "0.0", "87.8", "48.6"),
-    "waiting_time_h": ("4.3", "0.7", "0.0", "5.4", "2.0"),
-    "routing_time_h": ("224.3", "207.8", "132.5", "246.7", "249.6"),
-    "unloading_time_h": ("4.0", "3.8", "3.5", "4.0", "4.0"),
-    "total_time_h": ("295.8", "240.7", "136.0", "343.9", "304.1"),
-    "exec_time_s": ("1.9", "0.1", "0.2", "1.0", "1.7"),
-}
-PAPER_1T20S = {
-    "reward": ("10473 ± 13", "9553 ± 1379", "9089 ± 1811", "10401 ± 267", "10443 ± 65"),
-    "success": ("100.0", "48.9", "45.6", "96.7", "98.9"),
-    "total_time_h": ("26.8", "58.6", "22.0", "48.7", "51.2"),
-    "charging_time_h": ("3.1", "11.6", "0.0", "11.9", "13.2"),
-    "exec_time_s": ("233.1", "0.2", "0.2", "0.2", "0.8"),
-}
-# fleet scales: normalized reward (success %) per method, from the paper's table
-PAPER_SCALES = {
-    "1T3S": ("1.000 (99.5 %)", "0.806 ± 0.448 (83.0 %)", "0.081 ± 0.428 (15.5 %)", "0.972 ± 0.229 (98.0 %)", "0.987 ± 0.136 (99.0 %)"),
-    "5T3S": ("1.000 (97.5 %)", "0.814 ± 0.213 (42.5 %)", "0.091 ± 0.198 (0.0 %)", "0.980 ± 0.085 (89.5 %)", "1.000 ± 0.039 (97.0 %)"),
-    "10T3S": ("1.000 (95.5 %)", "0.803 ± 0.150 (16.5 %)", "0.083 ± 0.152 (0.0 %)", "0.989 ± 0.055 (87.5 %)", "1.000 ± 0.027 (95.0 %)"),
-    "30T3S": ("1.000 (88.5 %)", "0.796 ± 0.082 (0.0 %)", "0.125 ± 0.086 (0.0 %)", "0.974 ± 0.035 (53.0 %)", "0.999 ± 0.014 (86.5 %)"),
-    "50T3S": ("1.000 (77.0 %)", "0.802 ± 0.066 (0.0 %)", "0.305 ± 0.090 (0.0 %)", "0.948 ± 0.036 (4.5 %)", "1.005 ± 0.013 (76.5 %)"),
-    "100T3S": ("1.000 (59.5 %)", "0.800 ± 0.048 (0.0 %)", "0.321 ± 0.059 (0.0 %)", "0.959 ± 0.023 (2.0 %)", "1.005 ± 0.011 (60.0 %)"),
-}
+_FIGURES = json.loads((Path(__file__).with_name("paper_figures.json")).read_text(encoding="utf-8"))
+PAPER_10T3S = {k: tuple(v) for k, v in _FIGURES["10T3S"].items()}
+PAPER_1T20S = {k: tuple(v) for k, v in _FIGURES["1T20S"].items()}
+PAPER_SCALES = {k: tuple(v) for k, v in _FIGURES["scales"].items()}  # normalized reward (success %)
 LABEL_TO_METRIC = {
     "Reward (-)": "reward", "Success rate (%)": "success", "Avg. truck SoC at finish (%)": "soc_at_finish",
     "Total deliveries (-)": "deliveries", "Total charging sessions (-)": "charging_sessions",

@@ -55,6 +55,24 @@ class _Opt:
     t: tuple[float, ...]  # travel times of the hops
 
 
+def _charge_stage(cost: np.ndarray, arrive: np.ndarray, knots: tuple, t_target: np.ndarray, t_drive: float,
+                  L: np.ndarray, floor_e: float, trace: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """One charger stop of the label DP: labels with costs `cost` arrive with energies `arrive`
+    (sorted) after `t_drive` hours; charging to each target level L costs T(L) − T(arrive). Returns
+    the best cost per target (INF when no label can reach it; t_target = T(L)) and, with `trace`,
+    the label used."""
+    b, t = knots
+    vals = cost + (t_drive - np.interp(arrive, b, t))
+    vals[arrive < floor_e] = INF
+    pm = np.minimum.accumulate(vals)
+    ix = np.searchsorted(arrive, L, side="right")
+    W = np.concatenate(([INF], pm))[ix] + t_target
+    if not trace:
+        return W, None
+    arg = np.maximum.accumulate(np.where(vals <= pm, np.arange(len(vals)), -1))
+    return W, np.concatenate(([-1], arg))[ix]
+
+
 class RouteCost:
     """Driving + charging hours of a fixed delivery order with optimal charging stops (up to the
     battery grid), for one battery type. `cost(...)` is inf when no plan keeps the battery above
@@ -234,30 +252,12 @@ class RouteCost:
                         c_info.append((oi, np.arange(len(lev)), None, None))
                     continue
                 k = o.chargers[0]
-                a = np.minimum(cap, lev - o.e[0])
-                b, t = knots[k]
-                vals = cost + (o.t[0] - np.interp(a, b, t))
-                vals[a < floor_e] = INF
-                pm = np.minimum.accumulate(vals)
-                ix = np.searchsorted(a, L, side="right")
-                W = np.concatenate(([INF], pm))[ix] + TL[k]
-                if trace:
-                    arg = np.maximum.accumulate(np.where(vals <= pm, np.arange(len(vals)), -1))
-                    par1 = np.concatenate(([-1], arg))[ix]
+                W, par1 = _charge_stage(cost, np.minimum(cap, lev - o.e[0]), knots[k], TL[k], o.t[0], L, floor_e, trace)
                 if m == 2:
                     k2 = o.chargers[1]
-                    a2 = np.minimum(cap, L - o.e[1])
-                    b2, t2 = knots[k2]
-                    vals2 = W + (o.t[1] - np.interp(a2, b2, t2))
-                    vals2[a2 < floor_e] = INF
-                    pm2 = np.minimum.accumulate(vals2)
-                    ix2 = np.searchsorted(a2, L, side="right")
-                    W2 = np.concatenate(([INF], pm2))[ix2] + TL[k2]
+                    W, j1 = _charge_stage(W, np.minimum(cap, L - o.e[1]), knots[k2], TL[k2], o.t[1], L, floor_e, trace)
                     if trace:
-                        arg2 = np.maximum.accumulate(np.where(vals2 <= pm2, np.arange(len(vals2)), -1))
-                        j1 = np.concatenate(([-1], arg2))[ix2]
                         c_info.append((oi, np.where(j1 >= 0, par1[np.maximum(j1, 0)], -1), j1, np.arange(len(L))))
-                    W = W2
                 elif trace:
                     c_info.append((oi, par1, np.arange(len(L)), None))
                 c_lev.append(np.minimum(cap, L - o.e[m]))
@@ -1054,18 +1054,38 @@ def plan_nn2opt(inst: Instance, **kw: Any) -> Plan:
 
 # ---------------------------------------------------------------------------------- nn2opt+
 
-def plan_nn2opt_plus(inst: Instance, **kw: Any) -> Plan:
-    """NN + 2-opt + or-opt on travel time, then 2-opt / or-opt on the exact route cost (label DP),
-    then the optimal charging stops of that order (sequential MILP)."""
+@dataclass
+class _Constructed:
+    kw: dict
+    t0: float
+    tl: float
+    prob: "Problem"
+    routes: list
+    cost: float
+
+
+def _constructed(method: str, inst: Instance, kw: dict, share: float, none_reason: str) -> "_Constructed | Plan":
+    """The start of the pool planners: options, the problem, and a construction within `share` of
+    the time limit; a Plan instead when some delivery cannot be served or nothing was found."""
     kw = _options(kw)
     t0 = time.perf_counter()
     tl = float(kw.get("time_limit", 60.0))
     prob = Problem(inst, kw.get("mode"), K=kw.get("max_chargers_per_leg", 2))
-    routes, _, bad = construct_routes(prob, kw.get("n_starts", 8), deadline=t0 + 0.2 * tl)
+    routes, cost, bad = construct_routes(prob, kw.get("n_starts", 8), deadline=t0 + share * tl)
     if bad:
-        return _unservable_plan("nn2opt+", inst, prob, bad, t0)
+        return _unservable_plan(method, inst, prob, bad, t0)
     if routes is None:
-        return _plan("nn2opt+", inst, "infeasible", [], t0, "the construction found no routes for the pool")
+        return _plan(method, inst, "infeasible", [], t0, none_reason)
+    return _Constructed(kw, t0, tl, prob, routes, cost)
+
+
+def plan_nn2opt_plus(inst: Instance, **kw: Any) -> Plan:
+    """NN + 2-opt + or-opt on travel time, then 2-opt / or-opt on the exact route cost (label DP),
+    then the optimal charging stops of that order (sequential MILP)."""
+    st = _constructed("nn2opt+", inst, kw, 0.2, "the construction found no routes for the pool")
+    if isinstance(st, Plan):
+        return st
+    kw, t0, tl, prob, routes = st.kw, st.t0, st.tl, st.prob, st.routes
     reserve = _milp_reserve(prob, routes, tl)
     search = Search(prob, t0 + tl - reserve, kw.get("seed", 0))
     for k, u in enumerate(prob.units):
@@ -1206,15 +1226,10 @@ def _repair(prob: Problem, routes: list[list[int]], deadline: float) -> list[lis
 def plan_construct(inst: Instance, **kw: Any) -> Plan:
     """Sweep / nearest-neighbour construction of the pool (trucks: their order, NN + 2-opt when
     flexible), charged optimally for the routes found (sequential MILP)."""
-    kw = _options(kw)
-    t0 = time.perf_counter()
-    tl = float(kw.get("time_limit", 60.0))
-    prob = Problem(inst, kw.get("mode"), K=kw.get("max_chargers_per_leg", 2))
-    routes, cost, bad = construct_routes(prob, kw.get("n_starts", 8), deadline=t0 + 0.5 * tl)
-    if bad:
-        return _unservable_plan("construct", inst, prob, bad, t0)
-    if routes is None:
-        return _plan("construct", inst, "infeasible", [], t0, "the construction found no routes (fleet too small?)")
+    st = _constructed("construct", inst, kw, 0.5, "the construction found no routes (fleet too small?)")
+    if isinstance(st, Plan):
+        return st
+    kw, t0, tl, prob, routes, cost = st.kw, st.t0, st.tl, st.prob, st.routes, st.cost
     why = _check_trucks(prob, routes)
     if why:
         return _plan("construct", inst, "infeasible", [], t0, why)
