@@ -249,6 +249,9 @@ def load_sb3(method: str, path: str | os.PathLike, greedy: bool = True, seed: in
 
 # ------------------------------------------------------------------------------------ registry
 
+_SAID: set[str] = set()
+
+
 def _factory(method: str):
     def make(instance: Any, arg: str | None, seed: int):
         path, greedy = parse_arg(arg)
@@ -260,7 +263,10 @@ def _factory(method: str):
                 want = flat_layout_of_instance(instance)
                 compatible = lambda card: card.get("flat_layout") == want  # noqa: E731
             p, why = choose_checkpoint(method, instance, compatible)
-            sys.stderr.write(f"{method}: using {p} ({why})\n")
+            line = f"{method}: using {p} ({why})"
+            if line not in _SAID:  # once per process (an evaluation loads the policy per scenario)
+                _SAID.add(line)
+                sys.stderr.write(line + "\n")
             path = str(p)
         if method == "graphppo":
             return load_graphppo(path, greedy, seed)
