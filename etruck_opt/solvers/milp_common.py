@@ -33,7 +33,15 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     optimality within 30 % of the time, the aggregated one warm-started from the best route —
     each has instances where the other is slow (E-VRP-NL measurements in the benchmark note).
   * Flexible: in/out degree 1, DFJ subtour cuts over all subsets of ≤ 8 deliveries (else sizes
-    2 and 3), and an incumbent from a nearest-neighbour + 2-opt/or-opt visiting order.
+    2 and 3, plus the violated ones separated exactly on the LP relaxation before the MIP —
+    `milp_cuts.dfj_rounds`, ≤ 15 % of the time), at least k_min charger stops (the stop-by-stop
+    energy bound and, for > 8 deliveries, the minimum-α-energy tour bound of
+    `milp_cuts.min_charges_tour`), and an incumbent from a nearest-neighbour + 2-opt/or-opt
+    visiting order. Measured on California 1T20S seed 0 (30 s, 1 thread, mip_gap 1 %): before,
+    incumbent 71.49 / bound 26.88 (gap 62 %); with the separated rows and k_min, root LP 26.2 → 32.7,
+    incumbent 57.93 / bound 37.52 (gap 35 %). Still far from 1 %: the LP charges fractionally at
+    the fastest rate on fractional detours, and the mask (reachable-charger) requirements force
+    detours that the relaxation spreads thin (see benchmarks/milp_scale.py).
   * Discrete durations (flag): each charge is one of decision.charge_durations_h; the battery
     reaches Φ(T(N_in) + h) at most and the charging time counts min(h, T(cap) − T(N_in)), like
     the simulator (which stops at 100 %).
@@ -44,10 +52,17 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     charges first) and, for P ≥ 2 ports, "still charging when the other starts" binaries with
     at most P − 1 per start are added, waits being variables; larger conflicts are repaired: the
     truck that starts charging last is re-planned around every other truck's visits (no queue,
-    else waiting behind the trucks already there). The loop ends when no station is over
-    capacity: the plan is queue-free in its own timing (nominal), so executing it with noise off
-    reproduces it exactly. Measured on the 100-truck instance: 57.9 h of queueing for the
-    decoupled plan, 5.3 h (planned) for the port-aware one, 1.5 % above the decoupled bound.
+    else waiting behind the trucks already there). With more than 2·max_exact trucks in the first
+    round's conflicts the whole fleet is re-planned that way in the order of the first charges
+    (`_prioritised`); one-truck repairs of a station that repeat more than REPAIR_CAP times (they
+    can cycle) trigger that once more, then the station is given up. A charger passed without
+    charging still takes a port for an instant (the simulator queues the truck): other trucks'
+    such visits block PORT_SEP = 1e-4 h, and a re-planned visit before a blocked interval ends
+    PORT_SEP before it (a tie at one instant used to leave stations over capacity: California
+    100T3S seed 0 then cycled in one-truck repairs to the 120 s limit with one station over
+    capacity; now queue-free after one round in 56 s, 3.8 % above the decoupled bound). The loop
+    ends when no station is over capacity: the plan is queue-free in its own timing (nominal; its
+    waits are planned FCFS waits), so executing it with noise off reproduces it exactly.
 """
 from __future__ import annotations
 
@@ -64,6 +79,8 @@ from ..instance import Instance
 from .pwl import DEFAULT_TOL_FRAC, PWL, curve_pwl
 
 FULL_DFJ = 8  # flexible trucks with at most this many deliveries get every subtour cut
+PORT_SEP = 1e-4  # h: a re-planned visit before a blocked interval ends this much before it starts
+DFJ_SHARE = 0.15  # at most this share of a solve separates subtour rows on the LP (larger trucks)
 EPS_KWH = 1e-5  # arrival energies stay this much above b_min (the simulator's check is strict)
 INF = math.inf
 
@@ -343,6 +360,10 @@ def _min_charges(spec: TruckSpec) -> int:
     return int(math.ceil((need - usable) / per - 1e-9))
 
 
+def _n_deliveries(spec: TruckSpec) -> int:
+    return sum(1 for s in spec.stops if s.kind == "delivery")
+
+
 def _n_options(spec: TruckSpec) -> int:
     return sum(len(o) for arcs in spec.arcs.values() for _, o in arcs)
 
@@ -371,6 +392,8 @@ class Model:
         m.c = pe.ConstraintList()
         self.relax_duration = relax_duration
         self.coupled_slots = {(u[0], u[1], u[2]) for pr in pairs for u in (pr[1], pr[2])}
+        self.y_ofs: list[tuple[TruckSpec, dict]] = []  # flexible trucks' arc variables (DFJ rows)
+        self.dfj_done, self.dfj = False, None
         self.tv: list[_TruckVars] = [self._truck_disagg(s) if self._use_disagg(s) else self._truck(s) for s in specs]
         self._pairs(pairs)
         m.obj = pe.Objective(expr=sum(t.finish for t in self.tv), sense=pe.minimize)
@@ -601,7 +624,7 @@ class Model:
                     self.add(tv.B[p] >= bmin + margin + stop.mask_lb - (stop.mask_lb - stop.mask_lb_last) * y_last)
         # at least k_min charger stops: the nominal energy of any route (each stop entered once by
         # its cheapest option) minus what the battery holds, over what one charge can add
-        k_min = _min_charges(spec)
+        k_min = self._k_min(spec)
         if k_min > 0:
             self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
         term = spec.terminal
@@ -796,7 +819,7 @@ class Model:
                     self.add(tv.B[p] >= bmin + margin + stop.mask_lb - (stop.mask_lb - stop.mask_lb_last) * y_last)
         # at least k_min charger stops: the nominal energy of any route (each stop entered once by
         # its cheapest option) minus what the battery holds, over what one charge can add
-        k_min = _min_charges(spec)
+        k_min = self._k_min(spec)
         if k_min > 0:
             self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
         term = spec.terminal
@@ -808,6 +831,16 @@ class Model:
         self.add(tv.finish <= limit)
         return tv
 
+    def _k_min(self, spec: TruckSpec) -> int:
+        """At least this many charger stops: the stop-by-stop bound of `_min_charges`, and for
+        large flexible trucks the minimum-energy tour bound of `milp_cuts.min_charges_tour`."""
+        k = _min_charges(spec)
+        if spec.flexible and _n_deliveries(spec) > FULL_DFJ:
+            from .milp_cuts import min_charges_tour
+
+            k = max(k, min_charges_tour(spec))
+        return k
+
     def _subtours(self, spec: TruckSpec, y_of: dict) -> None:
         """DFJ subtour cuts Σ_{p,q∈S} y_pq ≤ |S| − 1 over sets S of deliveries: all of them for up
         to FULL_DFJ deliveries (the LP is then the Held–Karp-like bound), else those with |S| ≤ 3."""
@@ -816,6 +849,7 @@ class Model:
         dels = [p for p, s in enumerate(spec.stops) if s.kind == "delivery"]
         n = len(dels)
         kmax = n if n <= FULL_DFJ else 3
+        self.y_ofs.append((spec, y_of))
         for k in range(2, kmax + 1):
             for S in combinations(dels, k):
                 terms = [y_of[(p, q)] for p in S for q in S if p != q and (p, q) in y_of]
@@ -826,7 +860,9 @@ class Model:
         for c, use in sl.usec.items():
             for a, b in spec.blocked.get(c, ()):
                 beta = self.binary()
-                self.add(sl.E <= a + M * (1 - beta) + M * (1 - use))
+                # before the block, strictly (PORT_SEP): a zero-length visit (passing a charger
+                # without charging still takes a port) must not coincide with its start
+                self.add(sl.E <= a - PORT_SEP + M * (1 - beta) + M * (1 - use))
                 self.add(sl.S >= b - M * beta - M * (1 - use))
                 if spec.wait_ok:  # wait only behind trucks already there (FCFS)
                     self.add(sl.A >= a - M * beta - M * (1 - use))
@@ -869,6 +905,12 @@ class Model:
         the full model."""
         t_end = time.perf_counter() + time_limit
         warm = None
+        big = [(sp, y) for sp, y in self.y_ofs if _n_deliveries(sp) > FULL_DFJ]
+        if big and not self.dfj_done:  # subtour rows the static ones miss, from the LP relaxation
+            from .milp_cuts import dfj_rounds
+
+            self.dfj_done = True
+            self.dfj = dfj_rounds(self, big, DFJ_SHARE * time_limit)
         if any(tv.spec.flexible and len(tv.x) > 2 for tv in self.tv):
             off = []
             for tv in self.tv:
@@ -1229,14 +1271,14 @@ def _drop_idle_visits(ctx: Ctx, spec: TruckSpec, acts: list) -> bool:
 # ====================================================================== driver
 
 def blocked_intervals(ctx: Ctx, sols: dict[int, dict], truck: int, tol: float = 1e-9) -> dict[int, list]:
-    """Per charger, the time intervals in which the other trucks' planned visits hold every port."""
+    """Per charger, the time intervals in which the other trucks' planned visits hold every port
+    (a visit without charge counts as PORT_SEP long)."""
     by_c: dict[int, list] = {}
     for t, s in sols.items():
         if t == truck:
             continue
-        for c, S, E, _ in s["visits"]:
-            if E > S + tol:
-                by_c.setdefault(c, []).append((S, E))
+        for c, S, E, _ in s["visits"]:  # passing without charging holds a port for an instant
+            by_c.setdefault(c, []).append((S, max(E, S + PORT_SEP)))
     out: dict[int, list] = {}
     for c, ivs in by_c.items():
         P = ctx.ports[c]
@@ -1285,6 +1327,7 @@ def _prioritised(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, deadl
     return n
 
 
+REPAIR_CAP = 8  # one-truck repairs of one station before the fleet is re-planned in order (then given up)
 ALTERNATIVES = 3  # dominated single-charger detours offered to trucks that meet a full station
 
 
@@ -1415,6 +1458,8 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
     repaired: set[int] = set()
     given_up: set[int] = set()
     widened: set[int] = set()
+    repairs_at: dict[int, int] = {}
+    reprioritised = False
     if settings.port_capacity and len(specs) > 1:
         slotc = {s.index: slot_chargers(ctx, s, settings.K) for s in specs}
 
@@ -1492,6 +1537,14 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
                 cur = {c2: ts2 for c2, ts2 in station_conflicts(ctx, sols)}
                 if c not in cur:
                     continue
+                repairs_at[c] = repairs_at.get(c, 0) + 1
+                if repairs_at[c] > REPAIR_CAP:  # one-by-one repairs cycle: re-plan all in order, once
+                    if not reprioritised:
+                        reprioritised = True
+                        n_repairs += _prioritised(ctx, by_index, sols, settings, deadline, repaired)
+                    else:
+                        given_up.add(c)
+                    break
                 # re-plan the truck that starts charging there last, around everybody else's visits
                 starts = {t: max(S for cc, S, E, _ in sols[t]["visits"] if cc == c) for t in cur[c]}
                 fixed = False

@@ -4,7 +4,8 @@ delivery (a virtual sink with free arcs).
 
 Arc-based: a binary per (arc, option), in/out degree 1 at every delivery, subtours eliminated
 by MTZ-style time propagation (A_q ≥ departure_p + travel + charging − M(1 − y_pq), travel
-times > 0) plus 2-cycle cuts y_pq + y_qp ≤ 1. The charging slots are indexed by the arc's
+times > 0) plus DFJ subtour cuts (static small sets, and those violated by the LP relaxation,
+separated before the MIP: `milp_cuts`). The charging slots are indexed by the arc's
 origin (every stop has exactly one outgoing arc), so the curve model costs the same as in the
 sequential model per stop. See `milp_common`.
 """
