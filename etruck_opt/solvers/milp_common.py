@@ -36,12 +36,15 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     2 and 3, plus the violated ones separated exactly on the LP relaxation before the MIP —
     `milp_cuts.dfj_rounds`, ≤ 15 % of the time), at least k_min charger stops (the stop-by-stop
     energy bound and, for > 8 deliveries, the minimum-α-energy tour bound of
-    `milp_cuts.min_charges_tour`), and an incumbent from a nearest-neighbour + 2-opt/or-opt
-    visiting order. Measured on California 1T20S seed 0 (30 s, 1 thread, mip_gap 1 %): before,
-    incumbent 71.49 / bound 26.88 (gap 62 %); with the separated rows and k_min, root LP 26.2 → 32.7,
-    incumbent 57.93 / bound 37.52 (gap 35 %). Still far from 1 %: the LP charges fractionally at
-    the fastest rate on fractional detours, and the mask (reachable-charger) requirements force
-    detours that the relaxation spreads thin (see benchmarks/milp_scale.py).
+    `milp_cuts.min_charges_tour`), and an incumbent from a visiting order: for > 8 deliveries the
+    OR-Tools planner's (`milp_flexible.order_hints`, ≤ 4 s), else nearest neighbour + 2-opt/or-opt.
+    Measured on California 1T20S seed 0 (30 s, 1 thread, mip_gap 1 %): before, incumbent 71.49 /
+    bound 26.88 (gap 62 %); root LP 26.2 → 32.7 with the separated rows (→ 35.8 with k_min = 1);
+    with rows, k_min and the OR-Tools order: incumbent 55.06 / bound 37.54 (gap 32 %). Still far
+    from 1 %: the chargers lie far from the deliveries (the best route drives 40 h, the fastest
+    tour 25.8 h, and spends ~300 kWh more than the least-energy tour on two charger detours), and
+    the reachable-charger reserves (110–180 kWh at every delivery) make those detours necessary,
+    but the LP spreads them thin over fractional charger options (see benchmarks/milp_scale.py).
   * Discrete durations (flag): each charge is one of decision.charge_durations_h; the battery
     reaches Φ(T(N_in) + h) at most and the charging time counts min(h, T(cap) − T(N_in)), like
     the simulator (which stops at 100 %).
@@ -141,6 +144,7 @@ class TruckSpec:
     blocked: dict[int, list[tuple[float, float]]] = field(default_factory=dict)  # charger → no free port
     wait_ok: bool = False  # with `blocked`: may wait for a port (else charge only in free windows)
     empty: bool = False  # nothing to do
+    k_min_tour: int | None = None  # cache of milp_cuts.min_charges_tour (flexible, > FULL_DFJ deliveries)
 
 
 @dataclass
@@ -362,6 +366,14 @@ def _min_charges(spec: TruckSpec) -> int:
 
 def _n_deliveries(spec: TruckSpec) -> int:
     return sum(1 for s in spec.stops if s.kind == "delivery")
+
+
+def _tour_k_min(spec: TruckSpec) -> int:
+    if spec.k_min_tour is None:
+        from .milp_cuts import min_charges_tour
+
+        spec.k_min_tour = min_charges_tour(spec)
+    return spec.k_min_tour
 
 
 def _n_options(spec: TruckSpec) -> int:
@@ -627,6 +639,8 @@ class Model:
         k_min = self._k_min(spec)
         if k_min > 0:
             self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
+            # and at least ⌈k_min / K⌉ legs with a charger (else the LP takes half a 2-stop detour)
+            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= math.ceil(k_min / max(1, st.K)))
         term = spec.terminal
         tv.finish = tv.A[term] + spec.stops[term].unload
         # valid equalities that make the LP relaxation strong (implied in integer solutions):
@@ -822,6 +836,8 @@ class Model:
         k_min = self._k_min(spec)
         if k_min > 0:
             self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
+            # and at least ⌈k_min / K⌉ legs with a charger (else the LP takes half a 2-stop detour)
+            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= math.ceil(k_min / max(1, st.K)))
         term = spec.terminal
         tv.finish = tv.A[term] + spec.stops[term].unload
         self.add(tv.finish == spec.t0 + dur)
@@ -836,9 +852,7 @@ class Model:
         large flexible trucks the minimum-energy tour bound of `milp_cuts.min_charges_tour`."""
         k = _min_charges(spec)
         if spec.flexible and _n_deliveries(spec) > FULL_DFJ:
-            from .milp_cuts import min_charges_tour
-
-            k = max(k, min_charges_tour(spec))
+            k = max(k, _tour_k_min(spec))
         return k
 
     def _subtours(self, spec: TruckSpec, y_of: dict) -> None:
@@ -1327,6 +1341,40 @@ def _prioritised(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, deadl
     return n
 
 
+IMPROVE_RESERVE = 0.03  # share of the time limit kept free at the end of the improvement pass
+
+
+def _improve(ctx: Ctx, by_index: dict, sols: dict, comp_res: dict, repaired: set, settings: Settings,
+             deadline: float) -> int:
+    """With time left after a queue-free repair: re-plan each repaired truck (largest excess over
+    its own independent bound first) around every other truck's visits (FCFS waits allowed) and
+    keep the new plan when it finishes earlier; the fleet stays queue-free (each plan respects
+    all the others). Returns the number of trucks improved."""
+    def excess(t: int) -> float:
+        b = comp_res.get(t, {}).get("bound")
+        return sols[t]["finish"] - (b if b is not None else sols[t]["finish"])
+
+    n = 0
+    for t in sorted(repaired, key=lambda t_: -excess(t_)):
+        left = deadline - time.perf_counter()
+        if left <= 0.5:
+            break
+        if excess(t) <= 1e-6:
+            continue
+        spec = _with_blocked(by_index[t], blocked_intervals(ctx, sols, t), True)
+        model = Model(ctx, [spec], [], settings)
+        r = model.solve(min(left, 0.05 * settings.time_limit + 1.0))
+        if r["status"] in ("optimal", "feasible"):
+            new = model.extract()[0]
+            if new["finish"] < sols[t]["finish"] - 1e-6:
+                old, sols[t] = sols[t], new
+                if station_conflicts(ctx, sols):  # not expected: keep the old plan
+                    sols[t] = old
+                else:
+                    n += 1
+    return n
+
+
 REPAIR_CAP = 8  # one-truck repairs of one station before the fleet is re-planned in order (then given up)
 ALTERNATIVES = 3  # dominated single-charger detours offered to trucks that meet a full station
 
@@ -1352,7 +1400,8 @@ def _with_blocked(spec: TruckSpec, blocked: dict, wait_ok: bool) -> TruckSpec:
 PORTFOLIO_FIRST = 0.3  # share of the time the per-option model gets before the aggregated one
 
 
-def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float):
+def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
+                  hints: dict[int, list] | None = None):
     """One truck alone. Flexible trucks ('auto'): the per-option model first; if it has not proven
     optimality within its share of the time, the aggregated model (each formulation has instances
     where the other is slow), warm-started from the best route so far; the better result wins and
@@ -1361,10 +1410,10 @@ def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: floa
 
     if not (settings.formulation == "auto" and spec.flexible and _n_options(spec) <= settings.disagg_max_options):
         model = Model(ctx, [spec], [], settings)
-        return model, model.solve(time_left)
+        return model, model.solve(time_left, hints=hints)
     t_end = time.perf_counter() + time_left
     m1 = Model(ctx, [spec], [], replace(settings, formulation="disagg"))
-    r1 = m1.solve(time_left * PORTFOLIO_FIRST)
+    r1 = m1.solve(time_left * PORTFOLIO_FIRST, hints=hints)
     if r1["status"] in ("optimal", "infeasible") or time.perf_counter() >= t_end - 0.05:
         return m1, r1
     hints = None
@@ -1431,6 +1480,13 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
                 return done("infeasible", why)
             specs.append(spec)
     by_index = {s.index: s for s in specs}
+    hints = None
+    # an OR-Tools visiting order as MIP start for large flexible trucks that must charge (the
+    # others are solved fast from the nearest-neighbour order; 1T20S: k_min = 0 ⇒ optimal in < 3 s)
+    if any(s.flexible and not s.empty and _n_deliveries(s) > FULL_DFJ and _tour_k_min(s) > 0 for s in specs):
+        from .milp_flexible import HINT_MAX_S, HINT_SHARE, order_hints
+
+        hints = order_hints(ctx, specs, min(HINT_MAX_S, HINT_SHARE * settings.time_limit))
     sols: dict[int, dict] = {}
     comp_of = {s.index: s.index for s in specs}
     comp_res: dict[int, dict] = {}
@@ -1441,7 +1497,7 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
             comp_res[spec.index] = {"status": "optimal", "objective": spec.t0, "bound": spec.t0, "runtime": 0.0}
             continue
         left = deadline - time.perf_counter()
-        model, r = _solve_single(ctx, spec, settings, left)
+        model, r = _solve_single(ctx, spec, settings, left, hints)
         n_solves += 1
         if r["status"] == "infeasible":
             return done("infeasible", _diagnose(ctx, spec, settings, deadline - time.perf_counter()))
@@ -1459,6 +1515,7 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
     given_up: set[int] = set()
     widened: set[int] = set()
     repairs_at: dict[int, int] = {}
+    n_improved = 0
     reprioritised = False
     if settings.port_capacity and len(specs) > 1:
         slotc = {s.index: slot_chargers(ctx, s, settings.K) for s in specs}
@@ -1567,6 +1624,9 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
                         break
                 if not fixed:
                     given_up.add(c)
+        if repaired and not reason and not given_up:
+            n_improved = _improve(ctx, by_index, sols, comp_res, repaired, settings,
+                                  deadline - max(1.0, IMPROVE_RESERVE * settings.time_limit))
         if given_up:
             names = ", ".join(inst.chargers[c].node for c in sorted(given_up))
             reason = (reason + "; " if reason else "") + f"could not make station(s) {names} queue-free"
@@ -1599,5 +1659,6 @@ def solve_milp(inst: Instance, settings: Settings, mode: str | None = None, meth
     pwl_err = max((ctx.pwl(g, t.battery_kwh, t.min_energy_kwh).error_kwh
                    for t in inst.trucks for g in range(len(ctx.group_curve))), default=0.0)
     info = (("solves", n_solves), ("port_rounds", rounds), ("port_pairs", n_pairs), ("port_repairs", n_repairs),
+            ("port_improved", n_improved),
             ("pwl_error_kwh", pwl_err))
     return done(status, reason, obj, bound, routes, info)
