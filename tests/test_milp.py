@@ -312,7 +312,7 @@ def test_large_flexible_truck_optimum_with_a_charge():
 def test_blocked_intervals_count_visits_without_charge():
     from types import SimpleNamespace
 
-    from etruck_opt.solvers.milp_common import PORT_SEP, blocked_intervals
+    from etruck_opt.solvers.milp_ports import PORT_SEP, blocked_intervals
 
     ctx = SimpleNamespace(ports=[1, 2])
     sols = {0: {"visits": [(0, 5.0, 5.0, None), (1, 1.0, 3.0, None)]},

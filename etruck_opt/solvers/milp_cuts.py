@@ -113,7 +113,10 @@ def min_tour_energy(spec, time_cap: float = 2.0) -> float:
     if not arcs or any(e < 0 for *_, e in arcs):
         return 0.0  # gains: the chain argument below would need their clipping at capacity
     n = len(spec.stops) - 1  # the terminal merged into the start
-    h = highspy.Highs()
+    from pyomo.common.tee import capture_output
+
+    with capture_output(capture_fd=True):  # HiGHS prints a banner on stdout when constructed
+        h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     h.setOptionValue("threads", 1)
     h.setOptionValue("time_limit", float(max(0.1, time_cap)))
