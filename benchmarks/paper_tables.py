@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from etruck_opt.errors import InstanceError, SolverError
-from etruck_opt.evaluate import evaluate
+from etruck_opt.evaluate import evaluate, split_methods
 from etruck_opt.policies.registry import policy_names
 from etruck_opt.report import metric_table, render, settings_table, win_table
 
@@ -127,9 +127,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args.results_dir = args.results_dir or str(Path(args.output).with_suffix("")) + "_results"
     known = policy_names()
-    methods = [m.strip() for m in args.methods.split(",")] if args.methods else \
+    methods = split_methods(args.methods) if args.methods else \
         sorted(known, key=lambda m: (next((i for i, k in enumerate(PAPER_ORDER) if m.startswith(k)), 99), m))
-    methods_1t20s = [m.strip() for m in args.methods_1t20s.split(",")] if args.methods_1t20s else methods
+    methods_1t20s = split_methods(args.methods_1t20s) if args.methods_1t20s else methods
     skip = {s.strip().lower() for s in args.skip.split(",") if s.strip()}
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     log: list[str] = []

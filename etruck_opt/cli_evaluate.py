@@ -90,7 +90,9 @@ def run_report(args: argparse.Namespace) -> int:
 
     df, _ = read_results(args.results)
     if args.methods:
-        wanted = [m.strip() for m in args.methods.split(",") if m.strip()]
+        from .evaluate import split_methods
+
+        wanted = split_methods(args.methods)
         missing = [m for m in wanted if m not in set(df["method"])]
         if missing:
             raise InstanceError(args.results, "--methods", f"no rows for {', '.join(missing)}")

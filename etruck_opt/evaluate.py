@@ -113,12 +113,26 @@ def _instance_source(key: str, inst: Any, fingerprint: str) -> Source:
     return Source(key, fingerprint, len(inst.trucks), inst.max_stops, mode, instance=inst)
 
 
+def split_methods(text: str) -> list[str]:
+    """'milp:time_limit=30,mip_gap=0.01,heuristic' → ['milp:time_limit=30,mip_gap=0.01', 'heuristic']:
+    a comma-separated piece with '=' and no ':' is one more option of the method before it."""
+    out: list[str] = []
+    for piece in (x.strip() for x in text.split(",")):
+        if not piece:
+            continue
+        if out and "=" in piece and ":" not in piece and ":" in out[-1]:
+            out[-1] += "," + piece
+        else:
+            out.append(piece)
+    return out
+
+
 def resolve_methods(methods: str | Sequence[str]) -> list[tuple[str, str]]:
     """(label, spec to load) per method; 'file.py:Class' is made absolute for the workers."""
     from .policies.registry import policy_names
 
     if isinstance(methods, str):
-        methods = [m for m in (x.strip() for x in methods.split(",")) if m]
+        methods = split_methods(methods)
     if not methods:
         raise InstanceError("--methods", "methods", "give at least one method")
     known = policy_names()

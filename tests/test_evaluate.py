@@ -160,6 +160,14 @@ def test_policy_stats_become_columns(tmp_path):
     assert set(df["status"]) == {"optimal"} and list(df["stat_reward"]) == [1.0] * 3
 
 
+def test_method_lists_keep_the_options_of_a_method_together():
+    from etruck_opt.evaluate import split_methods
+
+    assert split_methods("milp:time_limit=30,mip_gap=0.01, heuristic,ortools:time_limit=5,random") == [
+        "milp:time_limit=30,mip_gap=0.01", "heuristic", "ortools:time_limit=5", "random"]
+    assert split_methods("heuristic,,random") == ["heuristic", "random"]
+
+
 def test_planner_rows_carry_the_plan_figures():
     """A plan-following method reports its plan's status, solve time and predicted totals; with the
     noise off the realised total time is the predicted one."""
