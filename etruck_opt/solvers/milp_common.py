@@ -36,15 +36,18 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     2 and 3, plus the violated ones separated exactly on the LP relaxation before the MIP —
     `milp_cuts.dfj_rounds`, ≤ 15 % of the time), at least k_min charger stops (the stop-by-stop
     energy bound and, for > 8 deliveries, the minimum-α-energy tour bound of
-    `milp_cuts.min_charges_tour`), and an incumbent from a visiting order: for > 8 deliveries the
-    OR-Tools planner's (`milp_flexible.order_hints`, ≤ 4 s), else nearest neighbour + 2-opt/or-opt.
-    Measured on California 1T20S seed 0 (30 s, 1 thread, mip_gap 1 %): before, incumbent 71.49 /
-    bound 26.88 (gap 62 %); root LP 26.2 → 32.7 with the separated rows (→ 35.8 with k_min = 1);
-    with rows, k_min and the OR-Tools order: incumbent 55.06 / bound 37.54 (gap 32 %). Still far
-    from 1 %: the chargers lie far from the deliveries (the best route drives 40 h, the fastest
-    tour 25.8 h, and spends ~300 kWh more than the least-energy tour on two charger detours), and
-    the reachable-charger reserves (110–180 kWh at every delivery) make those detours necessary,
-    but the LP spreads them thin over fractional charger options (see benchmarks/milp_scale.py).
+    `milp_cuts.min_charges_tour`; with k_min ≥ 1 also ⌈k_min / K⌉ legs with a charger, else the
+    LP takes half of a two-stop detour), and an incumbent from a visiting order: for > 8
+    deliveries that must charge the OR-Tools planner's (`milp_flexible.order_hints`, ≤ 4 s),
+    else nearest neighbour + 2-opt/or-opt. Measured on California 1T20S seed 0 (30 s, 1 thread,
+    mip_gap 1 %): before, incumbent 71.49 / bound 26.88 (gap 62 %); root LP 26.2 → 32.7 with the
+    separated rows, → 35.8 with k_min = 1, → 37.3 with the legs cut; after 30 s incumbent 51.63 /
+    bound 37.53 (gap 27 %). Over seeds 0–9: 4 of 10 within 1 % (seeds 4, 6, 7 with k_min = 0, in
+    ≈ 3 s; seed 8), median gap 3.4 %, median 30 s (benchmarks/milp_scale.py). Far from 1 % on
+    seeds 0, 2, 3, 5 (17–30 %): the chargers lie far from the deliveries (seed 0: the best route
+    drives 40 h, the fastest tour 25.8 h, and spends ~300 kWh more than the least-energy tour on
+    two charger detours), the reachable-charger reserves (110–180 kWh at every delivery) make
+    those detours necessary, but the LP spreads them thin over fractional charger options.
   * Discrete durations (flag): each charge is one of decision.charge_durations_h; the battery
     reaches Φ(T(N_in) + h) at most and the charging time counts min(h, T(cap) − T(N_in)), like
     the simulator (which stops at 100 %).
