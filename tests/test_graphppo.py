@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import json
+import math
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -263,3 +265,39 @@ def test_cli_train_then_simulate_with_the_policy(tmp_path, monkeypatch, capsys):
     assert "g.pt" in capsys.readouterr().err
     with pytest.raises(InstanceError):
         load_policy("maskppo", inst, 0)  # none shipped in that folder
+
+
+# ---------------------------------------------------------------------------- the shipped checkpoints
+
+SHIPPED = sorted((Path(__file__).resolve().parents[1] / "models").glob("*.pt"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_checkpoint_loads_and_its_card_is_complete(path):
+    from etruck_opt.learn.checkpoint import load_checkpoint, read_card
+
+    assert path.stat().st_size < 4_000_000  # a few MB at most
+    card = read_card(path)
+    assert card["file"] == path.name and card["method"] in ("graphppo", "ppo", "maskppo")
+    for key in ("setting", "network", "steps", "seed", "wall_time_s", "evaluation"):
+        assert key in card, key
+    ev = card["evaluation"]
+    assert ev["scenarios"] == 100
+    for setting, by_method in ev["per_setting"].items():
+        mine = by_method[card["method"]]
+        assert mine["scenarios"] == 100
+        for key in ("reward", "success_pct", "total_time_h"):
+            assert math.isfinite(mine[key]), (setting, key)
+    data = load_checkpoint(path, method=card["method"])  # weights_only=True inside
+    assert "model" in data
+
+
+def test_the_card_that_fits_the_instance_is_chosen():
+    from etruck_opt.learn.policies import choose_checkpoint
+    from etruck_opt.network import synthetic
+
+    inst = generate_instance(synthetic(0), 10, 3, "sequential", 0, network_path="synthetic:0")
+    path, why = choose_checkpoint("graphppo", inst)
+    assert path.name == "graphppo-10T3S-synthetic.pt" and "matches" in why
+    inst = generate_instance(synthetic(0), 1, 20, "flexible", 0, network_path="synthetic:0")
+    assert choose_checkpoint("graphppo", inst)[0].name == "graphppo-1T20S-synthetic.pt"
