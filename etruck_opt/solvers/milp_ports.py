@@ -10,6 +10,7 @@ import time
 
 from .milp_common import PORT_SEP, Ctx, Model, Settings, TruckSpec
 
+
 def station_conflicts(ctx: Ctx, sols: dict[int, dict], tol: float = 1e-6) -> list[tuple[int, set[int]]]:
     """(charger, trucks involved) for every station where, at the start of some visit, more
     trucks hold a port than it has. A visit [S, E) holds a port from S to E; one of length ≤ tol
