@@ -462,27 +462,19 @@ class Model:
             prev_y = y
         return pwl.t[0] * use + sum(sk * d for sk, d in zip(s, deltas))
 
-    # ------------------------------------------------------------------ one truck
-    def _truck(self, spec: TruckSpec) -> _TruckVars:
-        """Two energy chains: nominal N (what the truck holds when trips take their matrix energy;
-        charging times are measured on it, as the plan follower charges to a target level) and
-        conservative B (α-scaled trips; safety). Both restart at each charge's target level."""
-        tv = _TruckVars(spec)
-        if spec.empty:
-            tv.finish = spec.t0
-            return tv
+    def _stop_vars(self, spec: TruckSpec, tv: _TruckVars) -> tuple[bool, float, float, dict]:
+        """The per-stop variables both formulations share: arrival times A and conservative
+        levels B on tv, nominal levels N (the same as B when α = 1), the start's own charge when
+        the truck stands at a charger. Returns (dual, energy margin, time big-M, N)."""
         ctx, st = self.ctx, self.settings
-        K = st.K
         cap, bmin = spec.cap, spec.bmin
         dual = ctx.alpha != 1.0
         margin = EPS_KWH
         if st.discrete:
             margin += max((ctx.pwl(g, cap, bmin).error_kwh for g in range(len(ctx.group_curve))), default=0.0)
-        H = spec.horizon
         maxdrive = max((sum(o.t) for arcs in spec.arcs.values() for _, opts in arcs for o in opts), default=0.0)
-        Mt = H + maxdrive + 1.0
+        Mt = spec.horizon + maxdrive + 1.0
         N: dict[int, Any] = {}
-        # stops
         for p, stop in enumerate(spec.stops):
             if p == 0:
                 tv.A[0] = spec.t0
@@ -500,6 +492,21 @@ class Model:
                 tv.B[p] = self.var(min(lb, cap), cap)
                 N[p] = self.var(bmin + margin, cap) if dual else tv.B[p]
                 tv.A[p] = self.var(spec.t0, Mt)
+        return dual, margin, Mt, N
+
+    # ------------------------------------------------------------------ one truck
+    def _truck(self, spec: TruckSpec) -> _TruckVars:
+        """Two energy chains: nominal N (what the truck holds when trips take their matrix energy;
+        charging times are measured on it, as the plan follower charges to a target level) and
+        conservative B (α-scaled trips; safety). Both restart at each charge's target level."""
+        tv = _TruckVars(spec)
+        if spec.empty:
+            tv.finish = spec.t0
+            return tv
+        ctx, st = self.ctx, self.settings
+        K = st.K
+        cap, bmin = spec.cap, spec.bmin
+        dual, margin, Mt, N = self._stop_vars(spec, tv)
         # arcs and slots
         dur = tv.start_ct + sum(stp.unload for stp in spec.stops[1:] if stp.kind == "delivery")
         used_e, charged = 0.0, 0.0
@@ -630,32 +637,7 @@ class Model:
                     if dual:
                         self.add(N[q] <= prev_n - fn + cap * (1 - y))
                     self.add(tv.A[q] >= prev_t + ft - Mt * (1 - y))
-        if spec.flexible:
-            for q, ys in in_y.items():
-                if len(ys) > 1 or not isinstance(ys[0], float):
-                    self.add(sum(ys) == 1)
-            self._subtours(spec, y_of)
-            # the reachable-charger rule: the last delivery may need less
-            for p, stop in enumerate(spec.stops):
-                if p and stop.mask_lb_last is not None and stop.mask_lb > stop.mask_lb_last:
-                    y_last = sum(y for (pp, q), y in y_of.items() if pp == p and spec.stops[q].kind in ("end", "sink"))
-                    self.add(tv.B[p] >= bmin + margin + stop.mask_lb - (stop.mask_lb - stop.mask_lb_last) * y_last)
-        # at least k_min charger stops: the nominal energy of any route (each stop entered once by
-        # its cheapest option) minus what the battery holds, over what one charge can add
-        k_min = self._k_min(spec)
-        if k_min > 0:
-            self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
-            # and at least ⌈k_min / K⌉ legs with a charger (else the LP takes half a 2-stop detour)
-            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= math.ceil(k_min / max(1, st.K)))
-        term = spec.terminal
-        tv.finish = tv.A[term] + spec.stops[term].unload
-        # valid equalities that make the LP relaxation strong (implied in integer solutions):
-        # the finish is the sum of all durations; the nominal energy balance over the route
-        self.add(tv.finish == spec.t0 + dur)
-        self.add(N[0] + charged - used_e >= bmin + margin)
-        limit = spec.max_finish if (spec.max_finish is not None and not self.relax_duration) else None
-        limit = min(limit, spec.horizon) if limit is not None else spec.horizon
-        self.add(tv.finish <= limit)
+        self._close(spec, tv, N, in_y, y_of, dur, charged, used_e, margin)
         return tv
 
     def _epi_lower(self, y, use, pwl: PWL):
@@ -679,31 +661,7 @@ class Model:
         ctx, st = self.ctx, self.settings
         K = st.K
         cap, bmin = spec.cap, spec.bmin
-        dual = ctx.alpha != 1.0
-        margin = EPS_KWH
-        if st.discrete:
-            margin += max((ctx.pwl(g, cap, bmin).error_kwh for g in range(len(ctx.group_curve))), default=0.0)
-        H = spec.horizon
-        maxdrive = max((sum(o.t) for arcs in spec.arcs.values() for _, opts in arcs for o in opts), default=0.0)
-        Mt = H + maxdrive + 1.0
-        N: dict[int, Any] = {}
-        for p, stop in enumerate(spec.stops):
-            if p == 0:
-                tv.A[0] = spec.t0
-                if spec.start_charger >= 0 and spec.b0 < cap - 1e-9:
-                    g = ctx.group[spec.start_charger]
-                    pw = ctx.pwl(g, cap, bmin)
-                    bs = self.var(spec.b0, cap)
-                    tv.start_b = bs
-                    tv.start_ct = self._pwl(bs, 1.0, pw, "lower") - pw(max(spec.b0, pw.b[0]))
-                    tv.B[0] = N[0] = bs
-                else:
-                    tv.B[0] = N[0] = spec.b0
-            else:
-                lb = bmin + margin + (stop.mask_lb if stop.mask_lb_last is None else stop.mask_lb_last)
-                tv.B[p] = self.var(min(lb, cap), cap)
-                N[p] = self.var(bmin + margin, cap) if dual else tv.B[p]
-                tv.A[p] = self.var(spec.t0, Mt)
+        dual, margin, Mt, N = self._stop_vars(spec, tv)
         dur = tv.start_ct + sum(stp.unload for stp in spec.stops[1:] if stp.kind == "delivery")
         used_e, charged = 0.0, 0.0
         arr_n: dict[int, list] = {}
@@ -828,11 +786,21 @@ class Model:
             if dual:
                 self.add(tv.B[q] <= sum(arr_a[q]))
             self.add(tv.A[q] == sum(arr_t[q]))
+        self._close(spec, tv, N, in_y, y_of, dur, charged, used_e, margin)
+        return tv
+
+    def _close(self, spec: TruckSpec, tv: _TruckVars, N: dict, in_y: dict, y_of: dict, dur: Any, charged: Any,
+               used_e: Any, margin: float) -> None:
+        """What both formulations end with: flexible degree and subtour rows, the last delivery's
+        smaller reachable-charger reserve, the charger-stop counts, the finish as the sum of all
+        durations (valid, and it makes the LP strong), the nominal energy balance and the limits."""
+        bmin = spec.bmin
         if spec.flexible:
             for q, ys in in_y.items():
                 if len(ys) > 1 or not isinstance(ys[0], float):
                     self.add(sum(ys) == 1)
             self._subtours(spec, y_of)
+            # the reachable-charger rule: the last delivery may need less
             for p, stop in enumerate(spec.stops):
                 if p and stop.mask_lb_last is not None and stop.mask_lb > stop.mask_lb_last:
                     y_last = sum(y for (pp, q), y in y_of.items() if pp == p and spec.stops[q].kind in ("end", "sink"))
@@ -843,7 +811,7 @@ class Model:
         if k_min > 0:
             self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
             # and at least ⌈k_min / K⌉ legs with a charger (else the LP takes half a 2-stop detour)
-            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= math.ceil(k_min / max(1, st.K)))
+            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= math.ceil(k_min / max(1, self.settings.K)))
         term = spec.terminal
         tv.finish = tv.A[term] + spec.stops[term].unload
         self.add(tv.finish == spec.t0 + dur)
@@ -851,7 +819,6 @@ class Model:
         limit = spec.max_finish if (spec.max_finish is not None and not self.relax_duration) else None
         limit = min(limit, spec.horizon) if limit is not None else spec.horizon
         self.add(tv.finish <= limit)
-        return tv
 
     def _k_min(self, spec: TruckSpec) -> int:
         """At least this many charger stops: the stop-by-stop bound of `_min_charges`, and for

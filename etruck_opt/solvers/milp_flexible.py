@@ -12,7 +12,7 @@ sequential model per stop. See `milp_common`.
 from __future__ import annotations
 
 from .milp_common import Ctx, Option, Stop, TruckSpec
-from .milp_sequential import mask_requirement
+from .milp_sequential import mask_requirement, truck_state
 
 NULL = Option((), (0.0,), (0.0,), null=True)
 
@@ -20,17 +20,9 @@ NULL = Option((), (0.0,), (0.0,), null=True)
 def flexible_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | None = None, t0: float = 0.0,
                   remaining: list[int] | None = None, start_charger: int = -1,
                   alternatives: int = 0) -> tuple[TruckSpec | None, str]:
-    inst = ctx.inst
-    truck = inst.trucks[i]
-    idx = inst.network.index
+    inst, st = ctx.inst, ctx.settings
     names = inst.network.nodes
-    st = ctx.settings
-    s = idx[truck.start] if node is None else node
-    dels = [idx[d] for d in truck.deliveries] if remaining is None else list(remaining)
-    end = idx[truck.end] if truck.end is not None else None
-    cap, bmin = truck.battery_kwh, truck.min_energy_kwh
-    b0 = truck.initial_energy_kwh if b0 is None else b0
-    require = st.respect_mask and inst.decision.require_reachable_charger
+    truck, s, dels, end, cap, bmin, b0, require = truck_state(ctx, i, node, b0, remaining)
     stops = [Stop(s, "start")]
     for d in dels:
         lb_any, lb_last = 0.0, None

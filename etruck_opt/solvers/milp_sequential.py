@@ -21,20 +21,26 @@ def mask_requirement(ctx: Ctx, v: int, end: int | None) -> float:
     return max(0.0, lb) if lb < float("inf") else float("inf")
 
 
+def truck_state(ctx: Ctx, i: int, node: int | None, b0: float | None, remaining: list[int] | None) -> tuple:
+    """Truck i's planning state: (truck, start node, deliveries left, end node or None, capacity,
+    b_min, initial energy, whether the simulator's reachable-charger rule applies) — from the
+    instance, or from a realised state (node, b0, remaining) when re-planning."""
+    truck = ctx.inst.trucks[i]
+    idx = ctx.inst.network.index
+    s = idx[truck.start] if node is None else node
+    dels = [idx[d] for d in truck.deliveries] if remaining is None else list(remaining)
+    end = idx[truck.end] if truck.end is not None else None
+    b0 = truck.initial_energy_kwh if b0 is None else b0
+    require = ctx.settings.respect_mask and ctx.inst.decision.require_reachable_charger
+    return truck, s, dels, end, truck.battery_kwh, truck.min_energy_kwh, b0, require
+
+
 def sequential_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | None = None, t0: float = 0.0,
                     remaining: list[int] | None = None, start_charger: int = -1,
                     alternatives: int = 0) -> tuple[TruckSpec | None, str]:
     """The model data of truck i in sequential order (optionally from a realised state)."""
-    inst = ctx.inst
-    truck = inst.trucks[i]
-    idx = inst.network.index
-    st = ctx.settings
-    s = idx[truck.start] if node is None else node
-    dels = [idx[d] for d in truck.deliveries] if remaining is None else list(remaining)
-    end = idx[truck.end] if truck.end is not None else None
-    cap, bmin = truck.battery_kwh, truck.min_energy_kwh
-    b0 = truck.initial_energy_kwh if b0 is None else b0
-    require = st.respect_mask and inst.decision.require_reachable_charger
+    inst, st = ctx.inst, ctx.settings
+    truck, s, dels, end, cap, bmin, b0, require = truck_state(ctx, i, node, b0, remaining)
     stops = [Stop(s, "start")]
     for j, d in enumerate(dels):
         last = j == len(dels) - 1
