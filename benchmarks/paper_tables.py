@@ -2,7 +2,7 @@
 
     python benchmarks/paper_tables.py -o paper_tables.md [--methods heuristic,random] [--scenarios 200]
         [--scenarios-1t20s 100] [--settings 1T3S,5T3S,10T3S,30T3S,50T3S,100T3S] [--scenarios-at 100T3S=20]
-        [--workers 2]
+        [--methods-scales M,…] [--methods-1t20s M,…] [--workers 2]
         [--backend processes|ray] [--network DIR] [--results-dir DIR] [--reference milp]
 
 Tables (markdown, each with the paper's published figures beside ours, from PAPER_FACTS.md):
@@ -110,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--network", default=str(DEFAULT_NETWORK), help="California-format folder")
     p.add_argument("--methods", help="comma-separated (default: every registered policy)")
     p.add_argument("--methods-1t20s", help="methods for 1T20S (default: --methods)")
+    p.add_argument("--methods-scales", help="methods for the fleet scales, table 2 (default: --methods)")
     p.add_argument("--scenarios", type=int, default=200)
     p.add_argument("--scenarios-1t20s", type=int, default=100)
     p.add_argument("--scenarios-at", help="per-setting scenario counts for table 2, e.g. 50T3S=50,100T3S=20 "
@@ -130,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     methods = split_methods(args.methods) if args.methods else \
         sorted(known, key=lambda m: (next((i for i, k in enumerate(PAPER_ORDER) if m.startswith(k)), 99), m))
     methods_1t20s = split_methods(args.methods_1t20s) if args.methods_1t20s else methods
+    methods_scales = split_methods(args.methods_scales) if args.methods_scales else methods
     skip = {s.strip().lower() for s in args.skip.split(",") if s.strip()}
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     log: list[str] = []
@@ -147,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if "scales" not in skip:
         counts = scenario_counts(settings, args.scenarios, args.scenarios_at)
-        rows, skipped = run_table("scales", settings, methods, counts, args, log, file="fleet")
+        rows, skipped = run_table("scales", settings, methods_scales, counts, args, log, file="fleet")
         per = ", ".join(f"{s} {counts[s]}" for s in settings)
         parts.append(f"## Table 2: fleet scales; scenarios per setting: {per}\n\n"
                      "Normalized reward (per scenario reward / reference reward, averaged) ± std (success %).")
