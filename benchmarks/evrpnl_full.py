@@ -63,6 +63,9 @@ def main(argv: list[str] | None = None) -> int:
 
     register()
     data = Path(args.data)
+    if not data.is_dir():
+        print(f"E-VRP-NL benchmark not found at {data} (pass --data DIR); skipped.", file=sys.stderr)
+        return 0
     bks = read_bks(data)
     names = args.instances or sorted(bks)
     rows = []
