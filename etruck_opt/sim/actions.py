@@ -111,17 +111,13 @@ class _Static:
             self.cache[key] = out
         return out
 
-    def chargers_toward(self, n: int, r: int, en_row: Any = None, alpha: float = 1.0, avail: float = math.inf,
-                        charger_node: Any = None) -> list[int]:
-        """The k_chg chargers with the smallest detour; with `en_row` only the reachable ones,
-        α·en_row[node] < avail (avail = b − b_min)."""
-        rank = self.ranking(n, r)
-        if en_row is None:
-            return rank[: self.k]
-        out = []
+    def chargers_toward(self, n: int, r: int, en_row: Any, alpha: float, avail: float, charger_node: Any) -> list[int]:
+        """The k_chg reachable chargers (α·en_row[node] < avail, avail = b − b_min) with the
+        smallest detour from n toward r."""
+        out: list[int] = []
         if self.k <= 0:
             return out
-        for k in rank:
+        for k in self.ranking(n, r):
             if alpha * en_row[charger_node[k]] < avail:
                 out.append(k)
                 if len(out) == self.k:
