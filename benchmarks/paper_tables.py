@@ -74,6 +74,17 @@ def run_table(name: str, settings: list[str], methods: list[str], counts: dict[s
     return rows, skipped
 
 
+def reference_in(reference: str | None, rows) -> str | None:
+    """The reference method among these rows: `reference` itself, else its first variant
+    ('milp' → 'milp:time_limit=30,…'); None lets the report choose (milp if run, else the first)."""
+    if reference is None:
+        return None
+    have = list(dict.fromkeys(rows["method"]))
+    if reference in have:
+        return reference
+    return next((m for m in have if m.partition(":")[0] == reference), reference)
+
+
 def scenario_counts(settings: list[str], default: int, spec: str | None) -> dict[str, int]:
     """'30T3S=50,100T3S=10' → per-setting scenario counts (others: `default`)."""
     counts = {s: default for s in settings}
@@ -144,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         rows, skipped = run_table("10T3S", ["10T3S"], methods, {"10T3S": args.scenarios}, args, log, file="fleet")
         parts.append(f"## Table 1: 10T3S, {args.scenarios} scenarios")
         if rows is not None:
-            header, body = with_paper(*metric_table(rows, "10T3S", args.reference), PAPER_10T3S)
+            header, body = with_paper(*metric_table(rows, "10T3S", reference_in(args.reference, rows)), PAPER_10T3S)
             parts.append(render(header, body) + skipped_note(skipped))
 
     if "scales" not in skip:
@@ -154,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         parts.append(f"## Table 2: fleet scales; scenarios per setting: {per}\n\n"
                      "Normalized reward (per scenario reward / reference reward, averaged) ± std (success %).")
         if rows is not None:
-            header, body = settings_table(rows, args.reference)
+            header, body = settings_table(rows, reference_in(args.reference, rows))
             header = header + [f"paper: {c}" for c in PAPER_COLUMNS]
             body = [r + list(PAPER_SCALES.get(r[0], ("·",) * len(PAPER_COLUMNS))) for r in body]
             parts.append(render(header, body) + skipped_note(skipped))
@@ -166,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         rows, skipped = run_table("1T20S", ["1T20S"], methods_1t20s, {"1T20S": args.scenarios_1t20s}, args, log)
         parts.append(f"## Table 3: 1T20S (flexible order, return to depot), {args.scenarios_1t20s} scenarios")
         if rows is not None:
-            header, body = with_paper(*metric_table(rows, "1T20S", args.reference), PAPER_1T20S)
+            header, body = with_paper(*metric_table(rows, "1T20S", reference_in(args.reference, rows)), PAPER_1T20S)
             parts.append(render(header, body) + skipped_note(skipped))
 
     parts.append("## Wall time\n\n" + "\n".join(log) + f"\n- total: {time.perf_counter() - t_all:.1f} s")
