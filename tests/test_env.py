@@ -205,6 +205,9 @@ def test_maskable_ppo_learns_briefly():
     env = EtruckEnv(random_instance(0, 2, 2, "sequential"))
     model = sb3_contrib.MaskablePPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, verbose=0,
                                     device="cpu")
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(None, []))  # no /tmp/SB3-* folder
     model.learn(128)
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, action_masks=env.action_masks(), deterministic=True)

@@ -232,6 +232,9 @@ def test_maskable_ppo_trains_on_the_env_unmodified():
 
     env = EtruckEnv(generator=lambda s: generate_instance(NET, 2, 2, "sequential", s, network_path="synthetic:0"))
     model = MaskablePPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(None, []))  # no /tmp/SB3-* folder
     model.learn(128)
     assert model.num_timesteps >= 128
 

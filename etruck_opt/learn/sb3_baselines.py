@@ -116,6 +116,9 @@ def train_sb3(method: str, source: Any, steps: int, seed: int, out: str | os.Pat
     env = EtruckEnv(generator=lambda s: source.make(s, 0))
     Algo = _algo(method)
     model = Algo("MlpPolicy", env, seed=seed, verbose=0, device="cpu")
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a /tmp/SB3-* folder per run
     layout = flat_layout(env.sim)
     done, wall0 = 0, 0.0
     if resume and out.exists():
