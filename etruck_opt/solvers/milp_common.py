@@ -412,7 +412,7 @@ class Model:
         self.coupled_slots = {(u[0], u[1], u[2]) for pr in pairs for u in (pr[1], pr[2])}
         self.y_ofs: list[tuple[TruckSpec, dict]] = []  # flexible trucks' arc variables (DFJ rows)
         self.dfj_done, self.dfj = False, None
-        self.tv: list[_TruckVars] = [self._truck_disagg(s) if self._use_disagg(s) else self._truck(s) for s in specs]
+        self.tv: list[_TruckVars] = [self._build_truck(s) for s in specs]
         self._pairs(pairs)
         m.obj = pe.Objective(expr=sum(t.finish for t in self.tv), sense=pe.minimize)
 
@@ -462,10 +462,20 @@ class Model:
             prev_y = y
         return pwl.t[0] * use + sum(sk * d for sk, d in zip(s, deltas))
 
-    def _stop_vars(self, spec: TruckSpec, tv: _TruckVars) -> tuple[bool, float, float, dict]:
+    def _build_truck(self, spec: TruckSpec) -> _TruckVars:
+        """One truck's variables and rows, in the per-option or the aggregated formulation."""
+        tv = _TruckVars(spec)
+        if spec.empty:
+            tv.finish = spec.t0
+            return tv
+        build = self._truck_disagg if self._use_disagg(spec) else self._truck
+        return build(spec, tv, *self._stop_vars(spec, tv))
+
+    def _stop_vars(self, spec: TruckSpec, tv: _TruckVars) -> tuple[bool, float, float, dict, Any]:
         """The per-stop variables both formulations share: arrival times A and conservative
         levels B on tv, nominal levels N (the same as B when α = 1), the start's own charge when
-        the truck stands at a charger. Returns (dual, energy margin, time big-M, N)."""
+        the truck stands at a charger. Returns (dual, energy margin, time big-M, N, the fixed
+        durations: start charge + unloading)."""
         ctx, st = self.ctx, self.settings
         cap, bmin = spec.cap, spec.bmin
         dual = ctx.alpha != 1.0
@@ -492,23 +502,19 @@ class Model:
                 tv.B[p] = self.var(min(lb, cap), cap)
                 N[p] = self.var(bmin + margin, cap) if dual else tv.B[p]
                 tv.A[p] = self.var(spec.t0, Mt)
-        return dual, margin, Mt, N
+        dur = tv.start_ct + sum(stp.unload for stp in spec.stops[1:] if stp.kind == "delivery")
+        return dual, margin, Mt, N, dur
 
     # ------------------------------------------------------------------ one truck
-    def _truck(self, spec: TruckSpec) -> _TruckVars:
+    def _truck(self, spec: TruckSpec, tv: _TruckVars, dual: bool, margin: float, Mt: float, N: dict,
+               dur: Any) -> _TruckVars:
         """Two energy chains: nominal N (what the truck holds when trips take their matrix energy;
         charging times are measured on it, as the plan follower charges to a target level) and
         conservative B (α-scaled trips; safety). Both restart at each charge's target level."""
-        tv = _TruckVars(spec)
-        if spec.empty:
-            tv.finish = spec.t0
-            return tv
         ctx, st = self.ctx, self.settings
         K = st.K
         cap, bmin = spec.cap, spec.bmin
-        dual, margin, Mt, N = self._stop_vars(spec, tv)
         # arcs and slots
-        dur = tv.start_ct + sum(stp.unload for stp in spec.stops[1:] if stp.kind == "delivery")
         used_e, charged = 0.0, 0.0
         in_y: dict[int, list] = {}
         y_of: dict[tuple[int, int], Any] = {}
@@ -647,22 +653,17 @@ class Model:
             self.add(tau >= sk * y + (tk - sk * bk) * use)
         return tau
 
-    def _truck_disagg(self, spec: TruckSpec) -> _TruckVars:
+    def _truck_disagg(self, spec: TruckSpec, tv: _TruckVars, dual: bool, margin: float, Mt: float, N: dict,
+                      dur: Any) -> _TruckVars:
         """Per-option formulation: every arc option has its own copies of the departure energies and
         time and its own charging variables (each ≤ bound × its binary), and a stop's arrival is
         the sum over the options that lead there. This is the convex hull of each option
         disjunction (no big-M): the LP cannot blend a direct trip with a charging detour, and the
         arrival-time flow eliminates subtours without MTZ big-Ms. Same variables at slot level
         (sums over options) for the port coupling and the extraction."""
-        tv = _TruckVars(spec)
-        if spec.empty:
-            tv.finish = spec.t0
-            return tv
         ctx, st = self.ctx, self.settings
         K = st.K
         cap, bmin = spec.cap, spec.bmin
-        dual, margin, Mt, N = self._stop_vars(spec, tv)
-        dur = tv.start_ct + sum(stp.unload for stp in spec.stops[1:] if stp.kind == "delivery")
         used_e, charged = 0.0, 0.0
         arr_n: dict[int, list] = {}
         arr_a: dict[int, list] = {}
