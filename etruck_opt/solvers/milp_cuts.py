@@ -64,11 +64,12 @@ def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds
 
     t_end = time.perf_counter() + time_cap
     m = model.m
-    bins = [v for v in m.y.values()]
-    for v in bins:
+    bins = list(m.y.values())
+    bounds = [(v.lb, v.ub) for v in bins]
+    for v in bins:  # the LP relaxation: [lb, ub] ∩ [0, 1] as reals
         v.domain = pe.Reals
-        v.setlb(0.0)
-        v.setub(1.0) if v.ub is None or v.ub > 1 else None
+        v.setlb(max(0.0, v.lb if v.lb is not None else 0.0))
+        v.setub(min(1.0, v.ub if v.ub is not None else 1.0))
     rounds = n_cuts = 0
     lp = None
     seen: set = set()
@@ -95,8 +96,10 @@ def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds
             if not added:
                 break
     finally:
-        for v in bins:
+        for v, (lb, ub) in zip(bins, bounds):
             v.domain = pe.Binary
+            v.setlb(lb)
+            v.setub(ub)
     return {"rounds": rounds, "cuts": n_cuts, "lp": lp}
 
 
