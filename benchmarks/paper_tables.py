@@ -93,7 +93,8 @@ def scenario_counts(settings: list[str], default: int, spec: str | None) -> dict
             continue
         key, _, val = part.partition("=")
         if not val.strip().isdigit() or int(val) < 1:
-            raise SystemExit(f"--scenarios-at: {part!r} is not SETTING=N with N ≥ 1")
+            print(f"--scenarios-at: {part!r} is not SETTING=N with N ≥ 1", file=sys.stderr)
+            raise SystemExit(2)
         counts[key.strip()] = int(val)
     return counts
 
@@ -145,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     methods_scales = split_methods(args.methods_scales) if args.methods_scales else methods
     skip = {s.strip().lower() for s in args.skip.split(",") if s.strip()}
     settings = [s.strip() for s in args.settings.split(",") if s.strip()]
+    counts = scenario_counts(settings, args.scenarios, args.scenarios_at)  # bad input fails before any run
     log: list[str] = []
     t_all = time.perf_counter()
     parts = [f"# The paper's tables, regenerated\n\nNetwork `{args.network}`; seed {args.seed}; "
@@ -159,7 +161,6 @@ def main(argv: list[str] | None = None) -> int:
             parts.append(render(header, body) + skipped_note(skipped))
 
     if "scales" not in skip:
-        counts = scenario_counts(settings, args.scenarios, args.scenarios_at)
         rows, skipped = run_table("scales", settings, methods_scales, counts, args, log, file="fleet")
         per = ", ".join(f"{s} {counts[s]}" for s in settings)
         parts.append(f"## Table 2: fleet scales; scenarios per setting: {per}\n\n"
