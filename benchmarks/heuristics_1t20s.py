@@ -52,11 +52,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.network}: network folder not found (give --network DIR)", file=sys.stderr)
         return 0
 
+    from etruck_opt.errors import InstanceError
     from etruck_opt.evaluate import evaluate
 
     labels = method_labels(args.time_limit, args.milp_time_limit, args.milp_gap)
-    df = evaluate(["1T20S"], list(labels), scenarios=args.scenarios, seed=args.first_seed, workers=args.workers,
-                  network=args.network, output=args.results, progress=None)
+    try:
+        df = evaluate(["1T20S"], list(labels), scenarios=args.scenarios, seed=args.first_seed, workers=args.workers,
+                      network=args.network, output=args.results, progress=None)
+    except InstanceError as exc:
+        print(str(exc).splitlines()[0], file=sys.stderr)
+        return 2
     milp = next(k for k, v in labels.items() if v.startswith("milp"))
     ref = df[df["method"] == milp].set_index("scenario")["planned_total_time_h"]
     print(f"California 1T20S, {args.scenarios} scenarios from seed {args.first_seed}; heuristics "
