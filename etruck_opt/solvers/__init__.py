@@ -31,6 +31,8 @@ def _milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, mip_g
     unknown = set(extra) - {"tol_frac", "respect_mask", "max_exact", "formulation"}
     if unknown:
         raise SolverError(f"unknown option(s) for milp: {', '.join(sorted(unknown))}")
+    if extra.get("formulation", "auto") not in ("auto", "agg", "disagg", "segments"):
+        raise SolverError(f"formulation must be auto, agg, disagg or segments (got {extra['formulation']!r})")
     settings = Settings(K=int(max_chargers_per_leg), discrete=bool(discrete), port_capacity=bool(port_capacity),
                         time_limit=float(time_limit), mip_gap=float(mip_gap), threads=int(threads), seed=int(seed),
                         verbose=bool(verbose), **extra)

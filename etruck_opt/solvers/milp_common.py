@@ -42,12 +42,15 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     else nearest neighbour + 2-opt/or-opt. Measured on California 1T20S seed 0 (30 s, 1 thread,
     mip_gap 1 %): before, incumbent 71.49 / bound 26.88 (gap 62 %); root LP 26.2 → 32.7 with the
     separated rows, → 35.8 with k_min = 1, → 37.3 with the legs cut; after 30 s incumbent 51.63 /
-    bound 37.53 (gap 27 %). Over seeds 0–9: 4 of 10 within 1 % (seeds 4, 6, 7 with k_min = 0, in
-    ≈ 3 s; seed 8), median gap 3.4 %, median 30 s (benchmarks/milp_scale.py). Far from 1 % on
-    seeds 0, 2, 3, 5 (17–30 %): the chargers lie far from the deliveries (seed 0: the best route
-    drives 40 h, the fastest tour 25.8 h, and spends ~300 kWh more than the least-energy tour on
-    two charger detours), the reachable-charger reserves (110–180 kWh at every delivery) make
-    those detours necessary, but the LP spreads them thin over fractional charger options.
+    bound 37.53 (gap 27 %): the chargers lie far from the deliveries and every delivery keeps a
+    110–180 kWh reserve, but the LP spreads the detours thin over fractional charger options.
+  * Flexible trucks that start away from a charger are therefore solved by charge classes in the
+    *segment* formulation (`milp_segments`: the route cut at its charges, one knapsack per
+    segment; one model per number of charges, the incumbent as cutoff) — alone with more than
+    8 deliveries, for the first 25 % of the time (then this arc model from its route) with fewer
+    (`_solve_single`). California 1T20S: 6 of 10 within 1 % in 30 s (before 4), median gap
+    1.00 % (3.36 %), median 23.6 s; E-VRP-NL flexible routes: 127/127 optimal, median 0.64 s
+    (1.16 s), max 20.1 s (26.6 s).
   * Discrete durations (flag): each charge is one of decision.charge_durations_h; the battery
     reaches Φ(T(N_in) + h) at most and the charging time counts min(h, T(cap) − T(N_in)), like
     the simulator (which stops at 100 %).
@@ -167,7 +170,7 @@ class Settings:
     respect_mask: bool = True
     max_exact: int = 6  # port conflicts among at most this many trucks are solved exactly (else repaired)
     disagg_max_options: int = 1500  # trucks with at most this many arc options get the per-option model
-    formulation: str = "auto"  # auto (flexible: per-option model, then aggregated) | agg | disagg
+    formulation: str = "auto"  # auto (flexible: segments / per-option model, then aggregated) | agg | disagg | segments
 
 
 class Ctx:
@@ -395,34 +398,11 @@ def _val(x: Any) -> float:
     return float(v) if v is not None else 0.0
 
 
-class Model:
-    """One Pyomo model over a set of trucks plus port-coupling pairs."""
+class _Builder:
+    """Pyomo model-building helpers and the HiGHS run, shared by `Model` and the segment model
+    (`milp_segments`): needs `self.m` (v: VarList, y: binary VarList, c: ConstraintList) and
+    `self.settings`."""
 
-    def __init__(self, ctx: Ctx, specs: list[TruckSpec], pairs: list[tuple], settings: Settings,
-                 relax_duration: bool = False):
-        import pyomo.environ as pe
-
-        self.pe = pe
-        self.ctx, self.specs, self.settings = ctx, specs, settings
-        m = self.m = pe.ConcreteModel()
-        m.v = pe.VarList()
-        m.y = pe.VarList(domain=pe.Binary)
-        m.c = pe.ConstraintList()
-        self.relax_duration = relax_duration
-        self.coupled_slots = {(u[0], u[1], u[2]) for pr in pairs for u in (pr[1], pr[2])}
-        self.y_ofs: list[tuple[TruckSpec, dict]] = []  # flexible trucks' arc variables (DFJ rows)
-        self.dfj_done, self.dfj = False, None
-        self.tv: list[_TruckVars] = [self._build_truck(s) for s in specs]
-        self._pairs(pairs)
-        m.obj = pe.Objective(expr=sum(t.finish for t in self.tv), sense=pe.minimize)
-
-    def _use_disagg(self, spec: TruckSpec) -> bool:
-        f = self.settings.formulation
-        if f in ("agg", "disagg"):
-            return f == "disagg"
-        return spec.flexible and _n_options(spec) <= self.settings.disagg_max_options
-
-    # ------------------------------------------------------------------ helpers
     def var(self, lb: float | None = 0.0, ub: float | None = None):
         v = self.m.v.add()
         v.setlb(lb)
@@ -461,6 +441,83 @@ class Model:
                 self.add(deltas[k] <= w[k] * y)
             prev_y = y
         return pwl.t[0] * use + sum(sk * d for sk, d in zip(s, deltas))
+
+    def _epi_lower(self, y, use, pwl: PWL):
+        """τ ≥ T(y) for a convex T (one convex run): the perspective of its pieces, no binaries."""
+        tau = self.var(0.0, None)
+        for sk, bk, tk in zip(pwl.slopes, pwl.b, pwl.t):
+            self.add(tau >= sk * y + (tk - sk * bk) * use)
+        return tau
+
+    def _run(self, time_limit: float, warm: bool, fix_to_values: bool = False, cutoff: float | None = None) -> dict:
+        """One HiGHS run; `cutoff`: only solutions below it are of interest (HiGHS prunes on it;
+        'infeasible' then means none below it)."""
+        from pyomo.contrib.appsi.solvers import Highs
+
+        st = self.settings
+        solver = getattr(self, "_solver", None)
+        if solver is None:
+            solver = self._solver = Highs()
+            solver.config.mip_gap = st.mip_gap
+            solver.config.load_solution = False
+            solver.config.stream_solver = False
+            if st.verbose:
+                solver.config.solver_output_logger = _stderr_logger()
+                solver.config.log_level = logging.INFO
+            solver.highs_options = {"threads": int(st.threads), "random_seed": int(st.seed),
+                                    "mip_feasibility_tolerance": 1e-8, "primal_feasibility_tolerance": 1e-8}
+        solver.config.time_limit = max(0.05, float(time_limit))
+        solver.config.warmstart = bool(warm)
+        solver.highs_options["objective_bound"] = float(cutoff) if cutoff is not None else math.inf
+        t0 = time.perf_counter()
+        res = solver.solve(self.m)
+        runtime = time.perf_counter() - t0
+        tc = str(res.termination_condition).rsplit(".", 1)[-1]
+        obj = res.best_feasible_objective
+        bound = res.best_objective_bound
+        has = obj is not None and math.isfinite(obj)
+        if has:
+            res.solution_loader.load_vars()
+        if tc == "optimal":
+            status = "optimal"
+        elif tc in ("infeasible", "infeasibleOrUnbounded"):
+            status = "infeasible"
+        elif has:
+            status = "feasible"
+        else:
+            status = "time_limit"
+        if bound is None or not math.isfinite(bound):
+            bound = obj if status == "optimal" else None
+        return {"status": status, "objective": obj if has else None, "bound": bound, "runtime": runtime,
+                "termination": tc}
+
+
+class Model(_Builder):
+    """One Pyomo model over a set of trucks plus port-coupling pairs."""
+
+    def __init__(self, ctx: Ctx, specs: list[TruckSpec], pairs: list[tuple], settings: Settings,
+                 relax_duration: bool = False):
+        import pyomo.environ as pe
+
+        self.pe = pe
+        self.ctx, self.specs, self.settings = ctx, specs, settings
+        m = self.m = pe.ConcreteModel()
+        m.v = pe.VarList()
+        m.y = pe.VarList(domain=pe.Binary)
+        m.c = pe.ConstraintList()
+        self.relax_duration = relax_duration
+        self.coupled_slots = {(u[0], u[1], u[2]) for pr in pairs for u in (pr[1], pr[2])}
+        self.y_ofs: list[tuple[TruckSpec, dict]] = []  # flexible trucks' arc variables (DFJ rows)
+        self.dfj_done, self.dfj = False, None
+        self.tv: list[_TruckVars] = [self._build_truck(s) for s in specs]
+        self._pairs(pairs)
+        m.obj = pe.Objective(expr=sum(t.finish for t in self.tv), sense=pe.minimize)
+
+    def _use_disagg(self, spec: TruckSpec) -> bool:
+        f = self.settings.formulation
+        if f in ("agg", "disagg"):
+            return f == "disagg"
+        return spec.flexible and _n_options(spec) <= self.settings.disagg_max_options
 
     def _build_truck(self, spec: TruckSpec) -> _TruckVars:
         """One truck's variables and rows, in the per-option or the aggregated formulation."""
@@ -645,13 +702,6 @@ class Model:
                     self.add(tv.A[q] >= prev_t + ft - Mt * (1 - y))
         self._close(spec, tv, N, in_y, y_of, dur, charged, used_e, margin)
         return tv
-
-    def _epi_lower(self, y, use, pwl: PWL):
-        """τ ≥ T(y) for a convex T (one convex run): the perspective of its pieces, no binaries."""
-        tau = self.var(0.0, None)
-        for sk, bk, tk in zip(pwl.slopes, pwl.b, pwl.t):
-            self.add(tau >= sk * y + (tk - sk * bk) * use)
-        return tau
 
     def _truck_disagg(self, spec: TruckSpec, tv: _TruckVars, dual: bool, margin: float, Mt: float, N: dict,
                       dur: Any) -> _TruckVars:
@@ -900,20 +950,7 @@ class Model:
             self.dfj_done = True
             self.dfj = dfj_rounds(self, big, DFJ_SHARE * time_limit)
         if any(tv.spec.flexible and len(tv.x) > 2 for tv in self.tv):
-            off = []
-            for tv in self.tv:
-                if not tv.spec.flexible:
-                    continue
-                hint = (hints or {}).get(tv.spec.index)
-                keep = set(hint) if hint else set(heuristic_order_arcs(self.ctx, tv.spec))
-                for p, xs in tv.x.items():
-                    for q, _, _, x in xs:
-                        if (p, q) not in keep and not isinstance(x, float) and x.ub != 0:
-                            off.append(x)
-                            x.setub(0)
-            r0 = self._run(max(0.05, min(time_limit * 0.2, t_end - time.perf_counter())), warm=False)
-            for x in off:
-                x.setub(1)
+            r0 = self.solve_order(hints, max(0.05, min(time_limit * 0.2, t_end - time.perf_counter())))
             if r0["status"] in ("optimal", "feasible"):
                 warm = r0
         r = self._run(max(0.05, t_end - time.perf_counter()), warm=warm is not None)
@@ -928,44 +965,26 @@ class Model:
             r["runtime"] += warm["runtime"]
         return r
 
-    def _run(self, time_limit: float, warm: bool, fix_to_values: bool = False) -> dict:
-        from pyomo.contrib.appsi.solvers import Highs
-
-        st = self.settings
-        solver = getattr(self, "_solver", None)
-        if solver is None:
-            solver = self._solver = Highs()
-            solver.config.mip_gap = st.mip_gap
-            solver.config.load_solution = False
-            solver.config.stream_solver = False
-            if st.verbose:
-                solver.config.solver_output_logger = _stderr_logger()
-                solver.config.log_level = logging.INFO
-            solver.highs_options = {"threads": int(st.threads), "random_seed": int(st.seed),
-                                    "mip_feasibility_tolerance": 1e-8, "primal_feasibility_tolerance": 1e-8}
-        solver.config.time_limit = max(0.05, float(time_limit))
-        solver.config.warmstart = bool(warm)
-        t0 = time.perf_counter()
-        res = solver.solve(self.m)
-        runtime = time.perf_counter() - t0
-        tc = str(res.termination_condition).rsplit(".", 1)[-1]
-        obj = res.best_feasible_objective
-        bound = res.best_objective_bound
-        has = obj is not None and math.isfinite(obj)
-        if has:
-            res.solution_loader.load_vars()
-        if tc == "optimal":
-            status = "optimal"
-        elif tc in ("infeasible", "infeasibleOrUnbounded"):
-            status = "infeasible"
-        elif has:
-            status = "feasible"
-        else:
-            status = "time_limit"
-        if bound is None or not math.isfinite(bound):
-            bound = obj if status == "optimal" else None
-        return {"status": status, "objective": obj if has else None, "bound": bound, "runtime": runtime,
-                "termination": tc}
+    def solve_order(self, hints: dict[int, list] | None, time_limit: float) -> dict:
+        """The model with each flexible truck held to one visiting order (`hints`: truck → arcs,
+        else the nearest-neighbour order): its other arcs are switched off for this solve only.
+        The result is a feasible route of the full model (the bound is only the restricted one's)."""
+        off = []
+        for tv in self.tv:
+            if not tv.spec.flexible:
+                continue
+            hint = (hints or {}).get(tv.spec.index)
+            keep = set(hint) if hint else set(heuristic_order_arcs(self.ctx, tv.spec))
+            for p, xs in tv.x.items():
+                for q, _, _, x in xs:
+                    if (p, q) not in keep and not isinstance(x, float) and x.ub != 0:
+                        off.append(x)
+                        x.setub(0)
+        try:
+            return self._run(time_limit, warm=False)
+        finally:
+            for x in off:
+                x.setub(1)
 
     # ------------------------------------------------------------------ solution
     def extract(self) -> list[dict]:
@@ -1224,15 +1243,57 @@ def _drop_idle_visits(ctx: Ctx, spec: TruckSpec, acts: list) -> bool:
 PORTFOLIO_FIRST = 0.3  # share of the time the per-option model gets before the aggregated one
 
 
+SEG_FIRST = 0.25  # share of the time the segment model gets before the arc model (≤ FULL_DFJ deliveries)
+
+
 def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
                   hints: dict[int, list] | None = None):
-    """One truck alone. Flexible trucks ('auto'): the per-option model first; if it has not proven
-    optimality within its share of the time, the aggregated model (each formulation has instances
-    where the other is slow), warm-started from the best route so far; the better result wins and
-    the larger of the two bounds (both valid) is reported."""
+    """One truck alone. Flexible trucks ('auto') that start away from a charger: with more than
+    FULL_DFJ deliveries the segment model (`milp_segments.solve_segments`: one model per number
+    of charges); with fewer the segment model for SEG_FIRST of the time and, if it has not proven
+    optimality, the arc model (complete subtour rows) from its best route with the rest, the
+    better route and the larger of the two bounds being reported. Each has instances where the
+    other is slow (E-VRP-NL tc1c20s4cf3 route 2: arc 6 s, segments > 40 s; the 7-delivery
+    far-charger instances of tests/test_milp_segments.py: arc 10–40 s, segments ≈ 1 s).
+    Otherwise the arc portfolio (`_solve_arc`)."""
     from dataclasses import replace
 
-    if not (settings.formulation == "auto" and spec.flexible and _n_options(spec) <= settings.disagg_max_options):
+    from .milp_segments import eligible, solve_segments
+
+    if settings.formulation not in ("auto", "segments") or not eligible(spec, ctx):
+        return _solve_arc(ctx, spec, settings, time_left, hints)
+    t_end = time.perf_counter() + time_left
+    k_min = max(_min_charges(spec), _tour_k_min(spec))
+    small = settings.formulation == "auto" and _n_deliveries(spec) <= FULL_DFJ
+    model = Model(ctx, [spec], [], replace(settings, formulation="auto"))
+    r = solve_segments(ctx, spec, settings, time_left * (SEG_FIRST if small else 1.0), hints, k_min, model)
+    if not small or r["status"] in ("optimal", "infeasible") or time.perf_counter() >= t_end - 0.5:
+        return model, r
+    if r["objective"] is not None:
+        hints = {spec.index: [(leg["p"], leg["q"]) for leg in model.extract()[0]["legs"]]}
+    model2, r2 = _solve_arc(ctx, spec, settings, max(0.5, t_end - time.perf_counter()), hints)
+    bounds = [b for b in (r["bound"], r2["bound"]) if b is not None]
+    pick_m, pick = (model2, dict(r2)) if r2["objective"] is not None and (
+        r["objective"] is None or r2["objective"] <= r["objective"] + 1e-9) else (model, dict(r))
+    if pick["objective"] is not None and bounds:
+        pick["bound"] = min(pick["objective"], max(bounds))
+        if pick["objective"] - pick["bound"] <= settings.mip_gap * max(1e-9, abs(pick["objective"])) + 1e-9:
+            pick["status"] = "optimal"
+    elif r2["status"] == "infeasible":
+        return model2, r2
+    return pick_m, pick
+
+
+def _solve_arc(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
+               hints: dict[int, list] | None = None):
+    """The arc model alone. Flexible trucks ('auto'): the per-option model first; if it has not
+    proven optimality within its share of the time, the aggregated model (each formulation has
+    instances where the other is slow), warm-started from the best route so far; the better
+    result wins and the larger of the two bounds (both valid) is reported."""
+    from dataclasses import replace
+
+    if not (settings.formulation in ("auto", "segments") and spec.flexible
+            and _n_options(spec) <= settings.disagg_max_options):
         model = Model(ctx, [spec], [], settings)
         return model, model.solve(time_left, hints=hints)
     t_end = time.perf_counter() + time_left

@@ -15,6 +15,7 @@ relaxation, and a lower bound on the number of charger stops from a minimum-ener
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -57,9 +58,11 @@ def separate_dfj(spec, y_val: dict[tuple[int, int], float], tol: float = 1e-4) -
     return out
 
 
-def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds: int = 50) -> dict:
-    """Row generation of subtour cuts on the LP relaxation of `model` (all trucks in y_ofs:
-    (spec, {(p, q): y expression})). Returns {'rounds', 'cuts', 'lp'}."""
+def cut_rounds(model, separate, time_cap: float, max_rounds: int = 50) -> dict:
+    """Row generation on the LP relaxation of `model`: relax its binaries, solve the LP, add the
+    rows `separate()` returns for the LP point (a list of Pyomo relations), repeat until none or
+    the time cap; then restore the binaries (the rows stay: they must be valid for every
+    integer solution). Returns {'rounds', 'cuts', 'lp'}."""
     import pyomo.environ as pe
 
     t_end = time.perf_counter() + time_cap
@@ -72,7 +75,6 @@ def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds
         v.setub(min(1.0, v.ub if v.ub is not None else 1.0))
     rounds = n_cuts = 0
     lp = None
-    seen: set = set()
     try:
         while rounds < max_rounds and time.perf_counter() < t_end:
             r = model._run(max(0.05, t_end - time.perf_counter()), warm=False)
@@ -80,20 +82,11 @@ def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds
                 break
             lp = r["objective"]
             rounds += 1
-            added = 0
-            for spec, y_of in y_ofs:
-                vals = {k: _val(y) for k, y in y_of.items()}
-                for S in separate_dfj(spec, vals):
-                    key = (spec.index, S)
-                    if key in seen:
-                        continue
-                    seen.add(key)
-                    terms = [y_of[(p, q)] for p in S for q in S if p != q and (p, q) in y_of]
-                    if len(terms) > len(S) - 1:
-                        model.add(sum(terms) <= len(S) - 1)
-                        added += 1
-            n_cuts += added
-            if not added:
+            rows = separate()
+            for row in rows:
+                model.add(row)
+            n_cuts += len(rows)
+            if not rows:
                 break
     finally:
         for v, (lb, ub) in zip(bins, bounds):
@@ -103,17 +96,51 @@ def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds
     return {"rounds": rounds, "cuts": n_cuts, "lp": lp}
 
 
-def min_tour_energy(spec, time_cap: float = 2.0) -> float:
-    """A lower bound on the α-energy of any route of a flexible truck (each arc at its cheapest
-    option; 0 when it cannot be computed)."""
+def dfj_separator(y_ofs: list[tuple[Any, dict]]):
+    """Subtour rows violated at the current LP point, for all trucks in y_ofs: (spec, {(p, q):
+    y expression}); each set once."""
+    seen: set = set()
+
+    def separate() -> list:
+        rows = []
+        for spec, y_of in y_ofs:
+            vals = {k: _val(y) for k, y in y_of.items()}
+            for S in separate_dfj(spec, vals):
+                key = (spec.index, S)
+                if key in seen:
+                    continue
+                seen.add(key)
+                terms = [y_of[(p, q)] for p in S for q in S if p != q and (p, q) in y_of]
+                if len(terms) > len(S) - 1:
+                    rows.append(sum(terms) <= len(S) - 1)
+        return rows
+
+    return separate
+
+
+def dfj_rounds(model, y_ofs: list[tuple[Any, dict]], time_cap: float, max_rounds: int = 50) -> dict:
+    """Row generation of subtour cuts on the LP relaxation of `model` (all trucks in y_ofs:
+    (spec, {(p, q): y expression})). Returns {'rounds', 'cuts', 'lp'}."""
+    return cut_rounds(model, dfj_separator(y_ofs), time_cap, max_rounds)
+
+
+def min_tour_energy(spec, time_cap: float = 2.0, stops: int = 0) -> float:
+    """A lower bound on the α-energy of any route of a flexible truck that makes at least `stops`
+    charger stops (each arc at its cheapest option with that many chargers; 0 when it cannot be
+    computed)."""
     import highspy
 
     term = spec.terminal
-    arcs = []
+    arcs = []  # (p, q, α-energy, chargers)
     for p, a in spec.arcs.items():
         for q, opts in a:
-            arcs.append((p, 0 if q == term else q, min(sum(o.e) for o in opts)))
-    if not arcs or any(e < 0 for *_, e in arcs):
+            best: dict[int, float] = {}
+            for o in opts:
+                best[o.m] = min(best.get(o.m, math.inf), sum(o.e))
+            for m_, e in sorted(best.items()):
+                if not any(m2 >= m_ and e2 <= e for m2, e2 in best.items() if (m2, e2) != (m_, e)):
+                    arcs.append((p, 0 if q == term else q, e, m_))
+    if not arcs or any(e < 0 for _, _, e, _ in arcs):
         return 0.0  # gains: the chain argument below would need their clipping at capacity
     n = len(spec.stops) - 1  # the terminal merged into the start
     from pyomo.common.tee import capture_output
@@ -122,18 +149,22 @@ def min_tour_energy(spec, time_cap: float = 2.0) -> float:
         h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     h.setOptionValue("threads", 1)
-    h.setOptionValue("time_limit", float(max(0.1, time_cap)))
     na = len(arcs)
     idx = np.arange(na, dtype=np.int32)
     for _ in range(na):
         h.addVar(0.0, 1.0)
-    h.changeColsCost(na, idx, np.array([e for *_, e in arcs], dtype=float))
+    h.changeColsCost(na, idx, np.array([e for _, _, e, _ in arcs], dtype=float))
     h.changeColsIntegrality(na, idx, np.array([highspy.HighsVarType.kInteger] * na))
     for v in range(n):
         o = np.array([i for i, a in enumerate(arcs) if a[0] == v], dtype=np.int32)
         ii = np.array([i for i, a in enumerate(arcs) if a[1] == v], dtype=np.int32)
         h.addRow(1.0, 1.0, len(o), o, np.ones(len(o)))
         h.addRow(1.0, 1.0, len(ii), ii, np.ones(len(ii)))
+    if stops > 0:
+        ch = np.array([i for i, a in enumerate(arcs) if a[3]], dtype=np.int32)
+        if not len(ch):
+            return math.inf
+        h.addRow(float(stops), np.inf, len(ch), ch, np.array([float(arcs[i][3]) for i in ch]))
     t_end = time.perf_counter() + time_cap
     best = 0.0
     while True:
@@ -141,6 +172,8 @@ def min_tour_energy(spec, time_cap: float = 2.0) -> float:
         h.run()
         info = h.getInfo()
         st = h.getModelStatus()
+        if st == highspy.HighsModelStatus.kInfeasible:
+            return math.inf
         if st != highspy.HighsModelStatus.kOptimal:
             bd = info.mip_dual_bound
             return max(best, float(bd)) if np.isfinite(bd) else best
@@ -168,13 +201,26 @@ def min_tour_energy(spec, time_cap: float = 2.0) -> float:
             h.addRow(-np.inf, len(S) - 1.0, len(r), r, np.ones(len(r)))
 
 
-def min_charges_tour(spec, time_cap: float = 2.0) -> int:
-    import math
-
+def min_charges_tour(spec, time_cap: float = 2.0, max_stops: int = 8) -> int:
+    """The smallest k with k ≥ ⌈(E*(k) − (b0 − b_min)) / (cap − b_min)⌉, E*(k) the least α-energy of
+    a route with at least k charger stops (`min_tour_energy`): any route with k stops spends at
+    least E*(k) and at most b0 − b_min + k·(cap − b_min), so no route has fewer. E*(k) grows with
+    k by the detours to the chargers (California 1T20S seed 0: k = 1 from E*(0) alone, 2 with
+    the detours)."""
     per = spec.cap - spec.bmin
     if per <= 0 or spec.start_charger >= 0:
         return 0
-    need = min_tour_energy(spec, time_cap) - (spec.b0 - spec.bmin)
-    if need <= 0:
-        return 0
-    return int(math.ceil(need / per - 1e-9))
+    t_end = time.perf_counter() + time_cap
+    k = 0
+    while k < max_stops:
+        left = t_end - time.perf_counter()
+        if left <= 0.05:
+            break
+        need = min_tour_energy(spec, left, stops=k) - (spec.b0 - spec.bmin)
+        if need == math.inf:
+            return k  # no route with k stops at all: nothing better to state cheaply
+        need_k = 0 if need <= 0 else int(math.ceil(need / per - 1e-9))
+        if need_k <= k:
+            return k
+        k = need_k
+    return k

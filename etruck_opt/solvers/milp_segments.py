@@ -1,0 +1,554 @@
+"""Segment formulation of one flexible truck (issue #3): the route cut at its charges.
+
+Why: in the arc formulation (`milp_common`) the battery runs along the route through big-M
+rows, so its LP relaxation hardly sees that the energy between two charges is limited; on the
+California 1T20S instances, whose chargers lie 4–7 h from the deliveries, it spread the charging
+detours thin over fractional options and stayed 17–30 % below the best route.
+
+Here a route with J charges is J + 1 *segments*: segment 0 leaves the start with b0, segment
+r ≥ 1 leaves the charger of boundary r at the charge's target level y_r, and each ends at the
+charger of the next boundary or at the end node. Every segment has its own copy of the arcs
+(like the vehicles of a vehicle-indexed VRP), so its energy is a knapsack without big-M:
+y_r − Σ_arcs ê·x^r ≥ b_min (conservative, α-scaled) and the nominal arrival N_{r+1} ≤ y_r −
+Σ e·x^r, from which the charge's time T(y) − T(N) is measured on the same PWL of the curve as in
+the arc model (exact from below at the arrival, from above at the target).
+
+    variables   x[r, p→q] (deliveries), start → q, charger k → q (segment r ≥ 1), p → charger k
+                (boundary r + 1), p → end; empty segments: start → k, k → k' (two charges in a
+                row; at most K − 1 in a row: K chargers per leg), k → end; u_j (boundary j
+                active), w[j, k] (its charger), N_j, y_j (per curve group).
+    rows        flow per segment and boundary, each delivery in one segment; the segment
+                knapsacks (both chains); conservative levels B_p per delivery for the
+                reachable-charger reserve (one row per trip over all segments, smallest big-M);
+                MTZ on arrival times against subtours, plus, separated on the LP relaxation,
+                the DFJ rows (chargers merged into the start) and per-segment connectivity
+                rows x^r(δ⁻(S)) ≥ in^r(q) (`gsec_separator`).
+    objective   Σ travel times + Σ charging times + unloading (= the arc model's finish).
+    tail        (optional) segment J may charge again on the way: the arc model's charger
+                options as arcs of segment J with their fastest time and least energies, a
+                refill of ≤ cap − b_min per charger, the level after them ≤ cap − last hop, and
+                a charging time ≥ n·φ(E/n) (`_tail_rows`). With it the model holds every route
+                with ≥ J charges; without it, exactly J (u_j fixed to 1).
+
+It is a *relaxation* of the arc model for its class of routes (its arcs are the first and last
+hops of the arc model's options, combined freely; gains are not clipped at capacity; the
+horizon, max duration and discrete durations are left out), so its dual bound is a valid lower
+bound for that class. `solve_segments` partitions the routes by their number of charges (exact
+classes k_min … m_inc and a tail class), bounds each with the incumbent as cutoff, and re-solves
+a better route in the arc model with its visiting order fixed (`Model.solve_order`), which gives
+the plan; the planner's plan is always the arc model's (it agrees with the simulator).
+
+Measured (1 thread, loaded 2-core machine). California 1T20S, 30 s, mip_gap 1 %
+(`benchmarks/milp_scale.py`): 6 of 10 within 1 % (before: 4), median gap 1.00 % (3.36 %),
+median 23.6 s (30.2 s); the four hard seeds keep 13–26 % gaps: their exact 2-charge class has
+an LP of 41.9 h against a best route of 51.35 h on seed 0 (the LP mixes routes that serve a
+delivery half in one segment, half in another), its bound reaches 44.0 h in 90 s; the 1-charge
+class is proven empty in 16 s and the ≥ 3-charge class ≥ 52.2 h in 20 s. E-VRP-NL published
+routes, flexible (`benchmarks/evrpnl_routes.py`): see the note on `milp_common._solve_single`.
+Far-charger instances of 7–9 deliveries (tests): all optimal in 0.4–5.3 s, where the arc model
+alone needs 1.5–60 s and twice stops at the limit 4–13 % above the optimum.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from .milp_common import EPS_KWH, Ctx, Settings, TruckSpec, _Builder, _val
+
+
+class SegmentModel(_Builder):
+    """One flexible truck with up to J charges (see the module docstring)."""
+
+    def __init__(self, ctx: Ctx, spec: TruckSpec, J: int, settings: Settings, k_min: int = 0, tail: bool = True):
+        import pyomo.environ as pe
+
+        self.ctx, self.spec, self.settings, self.J = ctx, spec, settings, J
+        m = self.m = pe.ConcreteModel()
+        m.v = pe.VarList()
+        m.y = pe.VarList(domain=pe.Binary)
+        m.c = pe.ConstraintList()
+        self._build(k_min, tail)
+        m.obj = pe.Objective(expr=self.finish, sense=pe.minimize)
+
+    # ------------------------------------------------------------------ arcs
+    def _hops(self) -> tuple[set, set, set, set, set]:
+        """The arc model's charger hops: (p, k) first hops, (k, q) last hops, (k, k') middle
+        hops, and which of them leave the start / reach the terminal."""
+        first, last, mid = set(), set(), set()
+        for p, arcs in self.spec.arcs.items():
+            for q, opts in arcs:
+                for o in opts:
+                    if o.m:
+                        first.add((p, o.chargers[0]))
+                        last.add((o.chargers[-1], q))
+                        mid.update(zip(o.chargers, o.chargers[1:]))
+        return first, last, mid, {k for p, k in first if p == 0}, {k for k, q in last if q == self.spec.terminal}
+
+    def _build(self, k_min: int, tail: bool) -> None:
+        ctx, spec, J, K = self.ctx, self.spec, self.J, max(1, self.settings.K)
+        E, En, T, cn = ctx.ehat, ctx.e, ctx.tau, ctx.cn
+        cap, bmin, margin = spec.cap, spec.bmin, EPS_KWH
+        stops = spec.stops
+        term = spec.terminal
+        sink = stops[term].kind == "sink"
+        dels = [p for p, s in enumerate(stops) if s.kind == "delivery"]
+        node = {p: stops[p].node for p in range(len(stops))}
+
+        def e_(a, b):  # α-scaled, nominal, time of a trip between network nodes (sink: free); no charge
+            if b is None:
+                return 0.0, 0.0, 0.0, 0
+            return float(E[a, b]), float(En[a, b]), float(T[a, b]), 0
+
+        end_node = None if sink else node[term]
+        first, last, mid, from_start, to_end = self._hops()
+        direct = {(p, q) for p, arcs in spec.arcs.items() for q, opts in arcs if any(not o.m for o in opts)}
+        # -------- variables: arcs per segment, with their (α-energy, nominal energy, time)
+        self.arcs: list[list[tuple[str, Any, Any, Any, tuple]]] = [[] for _ in range(J + 1)]
+        arc = self._arc
+
+        for r in range(J + 1):
+            for p in dels:
+                for q in dels:
+                    if p != q and (p, q) in direct:
+                        arc(r, "dd", p, q, e_(node[p], node[q]))
+                if (p, term) in direct:
+                    arc(r, "de", p, term, e_(node[p], end_node))
+            if r == 0:
+                for q in dels:
+                    if (0, q) in direct:
+                        arc(0, "sd", 0, q, e_(node[0], node[q]))
+            else:
+                for k, q in last:
+                    if q in dels:
+                        arc(r, "cd", k, q, e_(int(cn[k]), node[q]))
+                for k in to_end:
+                    arc(r, "ce", k, term, e_(int(cn[k]), end_node))
+            if r < J:
+                for p, k in first:
+                    if p in dels:
+                        arc(r, "dc", p, k, e_(node[p], int(cn[k])))
+                if r == 0:
+                    for k in from_start:
+                        arc(0, "sc", 0, k, e_(node[0], int(cn[k])))
+                else:
+                    for k, k2 in mid:
+                        arc(r, "cc", k, k2, e_(int(cn[k]), int(cn[k2])))
+        if tail:
+            self._tail(dels, first, last, mid, to_end, node, end_node)
+        charger_ids = sorted({k for _, k in first} | {k for k, _ in last})
+        u = [None] + [self.binary() for _ in range(J)]
+        for j in range(1, J + 1):
+            if j <= k_min:
+                u[j].setlb(1)
+            if j > 1:
+                self.add(u[j] <= u[j - 1])
+        act = [1.0] + u[1:]  # segment r is driven iff boundary r is active (segment 0 always)
+        w = {(j, k): self.binary() for j in range(1, J + 1) for k in charger_ids}
+        for j in range(1, J + 1):
+            self.add(sum(w[j, k] for k in charger_ids) == u[j])
+        # -------- flow
+        def out_of(r, kind, a):
+            return [x for kd, aa, _, x, _ in self.arcs[r] if kd in kind and aa == a]
+
+        def into(r, kind, b):
+            return [x for kd, _, bb, x, _ in self.arcs[r] if kd in kind and bb == b]
+
+        self.add(sum(out_of(0, ("sd", "sc"), 0)) == 1)
+        for j in range(1, J + 1):
+            for k in charger_ids:
+                self.add(sum(into(j - 1, ("dc", "sc", "cc"), k)) == w[j, k])
+                self.add(sum(out_of(j, ("cd", "cc", "ce"), k)) == w[j, k])
+        seg_of = {}
+        for q in dels:
+            ins = []
+            for r in range(J + 1):
+                i_r = into(r, ("dd", "sd", "cd"), q)
+                o_r = out_of(r, ("dd", "dc", "de"), q)
+                self.add(sum(i_r) == sum(o_r))
+                ins.append(sum(i_r))
+            seg_of[q] = ins
+            self.add(sum(ins) == 1)
+        for r in range(J + 1):  # segment r ends at the end node iff it is the last active one
+            nxt = u[r + 1] if r < J else 0.0
+            self.add(sum(into(r, ("de", "ce"), term)) == act[r] - nxt)
+        # at most K chargers in a row: K − 1 empty segments (k → k'), the tail's chained arcs included
+        chain = [[x for kd, *_, x, d in self.arcs[r] if kd == "cc" or (kd in ("cd", "ce") and d[3])]
+                 for r in range(J + 1)]
+        for r in range(1, J + 1):
+            win = [x for rr in range(r, min(J + 1, r + K)) for x in chain[rr]]
+            if len(win) > 0 and min(J + 1, r + K) - r == K:
+                self.add(sum(win) <= K - 1)
+        # -------- energy: segment knapsacks (conservative and nominal) and the charges
+        self.y_lvl: list[Any] = [spec.b0] + [None] * J
+        n_in: list[Any] = [None] * (J + 1)
+        charge_t = 0.0
+        groups = sorted({ctx.group[k] for k in charger_ids})
+        for j in range(1, J + 1):
+            nj, yj = 0.0, 0.0
+            for g in groups:
+                use = sum(w[j, k] for k in charger_ids if ctx.group[k] == g)
+                pw = ctx.pwl(g, cap, bmin)
+                ng, yg = self.var(0.0, cap), self.var(0.0, cap)
+                self.add(ng <= cap * use)
+                self.add(ng >= (bmin + margin) * use)
+                self.add(yg >= ng)
+                self.add(yg <= cap * use)
+                t_in = self._pwl(ng, use, pw, "upper")
+                t_out = self._pwl(yg, use, pw, "lower")
+                self.add(t_out - t_in >= min(pw.slopes) * (yg - ng))
+                charge_t = charge_t + (t_out - t_in)
+                nj, yj = nj + ng, yj + yg
+            n_in[j], self.y_lvl[j] = nj, yj
+        for r in range(J + 1):
+            cons = sum(d[0] * x for *_, x, d in self.arcs[r])
+            nom = sum(d[1] * x for *_, x, d in self.arcs[r])
+            refill = (cap - bmin) * sum(d[3] * x for *_, x, d in self.arcs[r] if d[3])
+            self.add(self.y_lvl[r] - cons + refill >= (bmin + margin) * act[r])
+            if r and isinstance(refill, float):  # the same without y_r ≤ cap: a knapsack HiGHS can cover
+                self.add(cons <= (cap - bmin - margin) * act[r])
+            if ctx.alpha != 1.0:
+                self.add(self.y_lvl[r] - nom + refill >= (bmin + margin) * act[r])
+            if r < J:
+                self.add(n_in[r + 1] <= self.y_lvl[r] - nom)
+            elif not isinstance(refill, float):
+                charge_t = charge_t + self._tail_rows(r, cons, nom, groups, act[r])
+        # -------- per-delivery levels for the reachable-charger reserve
+        ypq: dict[tuple[int, int], Any] = {}
+        for r in range(J + 1):
+            for kd, a, b, x, d in self.arcs[r]:
+                key = (a if kd in ("dd", "dc", "de") else 0, b if kd in ("dd", "sd", "cd") else term)
+                if key != (0, term):
+                    ypq[key] = ypq.get(key, 0.0) + x
+        if any(stops[p].mask_lb > 0 for p in dels):
+            self._levels(dels, out_of, margin)
+        # -------- subtours: MTZ on arrival times, DFJ on pairs (more rows: `dfj_rounds`)
+        Mt = spec.horizon + float(np.nanmax(np.where(np.isfinite(T), T, 0.0))) + 1.0
+        A = {p: self.var(0.0, Mt) for p in dels}
+        for r in range(J + 1):
+            for kd, a, b, x, d in self.arcs[r]:
+                if kd == "dd":
+                    self.add(A[b] >= A[a] + stops[a].unload + d[2] - Mt * (1 - x))
+        for i, p in enumerate(dels):
+            for q in dels[i + 1:]:
+                if (p, q) in ypq and (q, p) in ypq:
+                    self.add(ypq[(p, q)] + ypq[(q, p)] <= 1)
+        self.y_of = ypq
+        self.y_ofs = [(spec, ypq)]
+        self.u = u
+        drive = sum(d[2] * x for r in range(J + 1) for *_, x, d in self.arcs[r])
+        unload = sum(stops[p].unload for p in dels)
+        self.finish = spec.t0 + drive + charge_t + unload
+
+    def _levels(self, dels: list[int], out_of, margin: float) -> None:
+        """Conservative levels B_p at the deliveries, for the reachable-charger reserve (the last
+        delivery's smaller one). One row per trip, over all segments (a trip is in one at most),
+        with the smallest big-M that keeps it valid when the trip is not taken."""
+        spec, J = self.spec, self.J
+        cap, bmin, stops = spec.cap, spec.bmin, spec.stops
+        lbB, B = {}, {}
+        for p in dels:
+            st = stops[p]
+            lb_last = st.mask_lb if st.mask_lb_last is None else st.mask_lb_last
+            lbB[p] = bmin + margin + min(st.mask_lb, lb_last)
+            B[p] = self.var(lbB[p], cap)
+            is_last = sum(x for r in range(J + 1) for x in out_of(r, ("de",), p))
+            self.add(B[p] >= bmin + margin + st.mask_lb - (st.mask_lb - lb_last) * is_last)
+        rows: dict[tuple, list] = {}
+        for r in range(J + 1):
+            for kd, a, b, x, d in self.arcs[r]:
+                key = (kd, a, b, d[0]) if kd != "cd" else (kd, a, b, d[0], r)
+                if d[3]:  # a tail arc charges on the way: it arrives with at most cap − its last hop
+                    if kd in ("dd", "cd"):
+                        rows.setdefault(("tail", b, d[6], None), []).append(x)
+                    continue
+                rows.setdefault(key, []).append(x)
+        for key, xs in rows.items():
+            kd, a, b, e = key[0], key[1], key[2], key[3]
+            y = sum(xs)
+            if kd == "tail":  # (tail, delivery, last hop energy)
+                self.add(B[a] <= cap - b + max(0.0, b) * (1 - y))
+            elif kd == "dd":
+                self.add(B[b] <= B[a] - e + max(0.0, cap - lbB[a] + e) * (1 - y))
+            elif kd == "sd":
+                self.add(B[b] <= spec.b0 - e + max(0.0, cap - spec.b0 + e) * (1 - y))
+            elif kd == "cd":
+                self.add(B[b] <= self.y_lvl[key[4]] - e + max(0.0, cap + e) * (1 - y))
+            elif kd in ("dc", "de"):
+                self.add(B[a] - e >= bmin + margin - max(0.0, bmin + margin + e - lbB[a]) * (1 - y))
+
+    def _tail(self, dels, first, last, mid, to_end, node, end_node) -> None:
+        """Segment J may hold further charges: the arc model's charger options between two stops
+        (and boundary J's charger → another charger → the next stop) as arcs of segment J with
+        their fastest time, least energies and a refill of ≤ (cap − b_min) per charger (the
+        chains restart at a target ≤ cap and stay ≥ b_min). So routes with more than J charges
+        are bounded too, by the time of their extra detours."""
+        ctx, spec, J = self.ctx, self.spec, self.J
+        cn, E, En, T = ctx.cn, ctx.ehat, ctx.e, ctx.tau
+        term = spec.terminal
+        for p, arcs in spec.arcs.items():
+            if p == 0:
+                continue
+            for q, opts in arcs:
+                ch = [o for o in opts if o.m]
+                if ch:
+                    data = (min(sum(o.e) for o in ch), min(sum(o.e_nom) for o in ch), min(sum(o.t) for o in ch),
+                            max(o.m for o in ch), 0.0, 0.0, min(o.e[o.m] for o in ch))
+                    self._arc(J, "dd" if q != term else "de", p, q, data)
+        if J < 1:
+            return
+        via: dict[tuple[int, int], list] = {}
+        for k, k2 in mid:
+            for k3, q in last:
+                if k3 == k2 and (q in dels or q == term):
+                    b = node[q] if q != term else end_node
+                    c1, c2 = int(cn[k]), int(cn[k2])
+                    e2 = (0.0, 0.0, 0.0) if b is None else (float(E[c2, b]), float(En[c2, b]), float(T[c2, b]))
+                    via.setdefault((k, q), []).append((float(E[c1, c2]) + e2[0], float(En[c1, c2]) + e2[1],
+                                                       float(T[c1, c2]) + e2[2], float(E[c1, c2]),
+                                                       float(En[c1, c2])))
+        for (k, q), vs in via.items():
+            data = (min(v[0] for v in vs), min(v[1] for v in vs), min(v[2] for v in vs), 1,
+                    min(v[3] for v in vs), min(v[4] for v in vs), min(v[0] - v[3] for v in vs))
+            self._arc(J, "cd" if q != term else "ce", k, q, data)
+
+    def _tail_rows(self, r: int, cons, nom, groups: list[int], act) -> Any:
+        """The tail's energy after a chained start (boundary J's charger → k' → …) is what the
+        charges at k' and later add: ≤ (cap − b_min) per charger. Its charging time: n sessions
+        that add E kWh in all take ≥ n·φ(E / n), φ(e) = T(b_min + e) − T(b_min) (T convex: a
+        session is slowest from a higher level; Jensen), written with the tangents of T (one
+        curve group; else the fastest rate)."""
+        ctx, spec = self.ctx, self.spec
+        cap, bmin = spec.cap, spec.bmin
+        arcs = self.arcs[r]
+        chained = [(x, d) for kd, _, _, x, d in arcs if kd in ("cd", "ce") and d[3]]
+        n = sum(d[3] * x for *_, x, d in arcs if d[3])
+        if chained:
+            z = sum(x for x, _ in chained)
+            self.add(cons - sum(d[4] * x for x, d in chained) <= (cap - bmin) * (n + 1 - z))
+            if ctx.alpha != 1.0:
+                self.add(nom - sum(d[5] * x for x, d in chained) <= (cap - bmin) * (n + 1 - z))
+        need = nom - self.y_lvl[r] + bmin * act  # nominal kWh the tail's charges must add
+        ct = self.var(0.0, None)
+        if len(groups) == 1:
+            pw = ctx.pwl(groups[0], cap, bmin)
+            for sk, bk, tk in zip(pw.slopes, pw.b, pw.t):
+                self.add(ct >= sk * (need + bmin * n) + (tk - sk * bk - pw.t[0]) * n)
+        else:
+            self.add(ct >= min(min(ctx.pwl(g, cap, bmin).slopes) for g in groups) * need)
+        return ct
+
+    def _arc(self, r: int, kind: str, a, b, data: tuple):
+        x = self.binary()
+        self.arcs[r].append((kind, a, b, x, data))
+        return x
+
+    def gsec_separator(self, tol: float = 1e-4):
+        """Per-segment connectivity rows violated at the LP point: a delivery q served in segment
+        r must be reached from that segment's origin (the start or a charger) by segment r's own
+        arcs, so for every set S ∋ q of deliveries, x^r(arcs into S) ≥ in^r(q). Separated exactly
+        by a min cut from the origin (chargers and the end merged into it) to q."""
+        import networkx as nx
+
+        seen: set = set()
+
+        def ends(kd, a, b):
+            return (a if kd[0] == "d" else 0), (b if kd[1] == "d" else 0)
+
+        def separate() -> list:
+            rows = []
+            for r in range(self.J + 1):
+                G = nx.DiGraph()
+                ins: dict[int, float] = {}
+                for kd, a, b, x, _ in self.arcs[r]:
+                    v = _val(x)
+                    if v <= 1e-9:
+                        continue
+                    i, j = ends(kd, a, b)
+                    if j:
+                        ins[j] = ins.get(j, 0.0) + v
+                    if i == j:
+                        continue
+                    if G.has_edge(i, j):
+                        G[i][j]["capacity"] += v
+                    else:
+                        G.add_edge(i, j, capacity=v)
+                if 0 not in G:
+                    continue
+                for q, need in ins.items():
+                    if need <= 10 * tol or q not in G:
+                        continue
+                    f, (_, side) = nx.minimum_cut(G, 0, q)
+                    if f >= need - tol:
+                        continue
+                    S = frozenset(side) - {0}
+                    if (r, S, q) in seen:
+                        continue
+                    seen.add((r, S, q))
+                    into_S = [x for kd, a, b, x, _ in self.arcs[r]
+                              if ends(kd, a, b)[1] in S and ends(kd, a, b)[0] not in S]
+                    into_q = [x for kd, a, b, x, _ in self.arcs[r] if ends(kd, a, b)[1] == q]
+                    rows.append(sum(into_S) >= sum(into_q))
+            return rows
+
+        return separate
+
+    # ------------------------------------------------------------------ solution
+    def order(self) -> list[int]:
+        """The delivery positions of the current solution, in visiting order."""
+        succ: dict[tuple[str, Any], tuple[str, Any]] = {}
+        for r in range(self.J + 1):
+            for kd, a, b, x, _ in self.arcs[r]:
+                if _val(x) > 0.5:
+                    src = ("s", 0) if kd[0] == "s" else (("c", r) if kd[0] == "c" else ("d", a))
+                    dst = ("e", 0) if kd[1] == "e" else (("c", r + 1) if kd[1] == "c" else ("d", b))
+                    succ[src] = dst
+        out, cur, seen = [], ("s", 0), set()
+        while cur in succ and cur not in seen:
+            seen.add(cur)
+            cur = succ[cur]
+            if cur[0] == "d":
+                out.append(cur[1])
+        return out
+
+    def charges(self) -> int:
+        return sum(1 for j in range(1, self.J + 1) if _val(self.u[j]) > 0.5)
+
+
+def eligible(spec: TruckSpec, ctx: Ctx) -> bool:
+    """The segment model covers flexible trucks with at least two deliveries that start away from
+    a charger and may charge, with no blocked port windows (the port loop's re-plans keep the
+    arc model)."""
+    return (spec.flexible and not spec.empty and spec.start_charger < 0 and not spec.blocked and len(ctx.cn) > 0
+            and ctx.settings.K >= 1 and sum(1 for s in spec.stops if s.kind == "delivery") >= 2)
+
+
+def seg_cuts(seg: SegmentModel, time_cap: float) -> dict:
+    """Aggregated DFJ and per-segment connectivity rows, separated on the LP relaxation."""
+    from .milp_cuts import cut_rounds, dfj_separator
+
+    dfj, gsec = dfj_separator(seg.y_ofs), seg.gsec_separator()
+    return cut_rounds(seg, lambda: dfj() + gsec(), time_cap)
+
+
+MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this many charges
+SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
+DFJ_SEG_SHARE = 0.15
+
+
+def _warm(seg: SegmentModel, legs: list[dict]) -> bool:
+    """Binaries of `seg` set to the arc model's route `legs` (False if it has more than J charges)."""
+    J = seg.J
+    pick: set[tuple[int, str, Any, Any]] = set()
+    r = 0
+    for leg in legs:
+        p, q, chs = leg["p"], leg["q"], list(leg["option"].chargers)
+        src = "s" if p == 0 else "d"
+        dst = "e" if q == seg.spec.terminal else "d"
+        if not chs:
+            pick.add((r, src + dst, p, q))
+            continue
+        if r + len(chs) > J:
+            return False
+        pick.add((r, src + "c", p, chs[0]))
+        r += 1
+        for k, k2 in zip(chs, chs[1:]):
+            pick.add((r, "cc", k, k2))
+            r += 1
+        pick.add((r, "c" + dst, chs[-1], q))
+    for v in seg.m.y.values():
+        if not v.fixed and (v.lb is None or v.lb <= 0):
+            v.set_value(0)
+    found = 0
+    for rr in range(J + 1):
+        for kd, a, b, x, d in seg.arcs[rr]:
+            if (rr, kd, a, b) in pick and not d[3]:
+                x.set_value(1)
+                found += 1
+    for j in range(1, J + 1):
+        seg.u[j].set_value(1 if j <= r else 0)
+    return found == len(pick)
+
+
+def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float, hints: dict | None,
+                   k_min: int, arc) -> dict:
+    """One flexible truck, by its number of charges m: an incumbent in the arc model `arc` from the
+    hint order (m_inc charges), then one segment model per class — exactly m charges for
+    m = k_min … m_inc, and at least m_inc + 1 (the tail) — each with the incumbent as cutoff,
+    warm-started when the incumbent is in it; a better route is re-solved in the arc model with
+    its order fixed. A tail class whose bound stays below the incumbent is split into exactly m
+    and at least m + 1 (its relaxed extra charges are what undercut). The bound is the least of
+    the classes' bounds (a class with no route below the cutoff is bounded by it). `arc` holds
+    the best route on return (for `extract`)."""
+    t_end = time.perf_counter() + time_left
+    r_inc = arc.solve_order(hints, max(0.1, min(0.2 * time_left, t_end - time.perf_counter())))
+    if r_inc["status"] in ("optimal", "feasible"):
+        best_obj = r_inc["objective"]
+        legs = arc.extract()[0]["legs"]
+        best_arcs = [(leg["p"], leg["q"]) for leg in legs]
+        m_inc = sum(leg["option"].m for leg in legs)
+    else:  # the order is not feasible: the classes search without a cutoff
+        best_obj, legs, best_arcs, m_inc = math.inf, [], None, k_min
+    dels = sorted(p for p, s in enumerate(spec.stops) if s.kind == "delivery")
+    queue = [(m, False) for m in range(k_min, m_inc + 1)] + [(max(1, k_min, m_inc + 1), True)]
+    got: dict[tuple[int, bool], float | None] = {}
+    split: dict[int, float] = {}  # tail m split into exact m + tail m + 1: its own bound, as a floor
+    info = []
+    while queue:
+        m, tail = queue.pop(0)
+        share = max(0.0, t_end - time.perf_counter() - SEG_ORDER_S) / (len(queue) + 1)
+        if share < 0.2:
+            got[(m, tail)] = None
+            info.append((m, tail, "skipped", None, None))
+            continue
+        t_cls = time.perf_counter() + share
+        seg = SegmentModel(ctx, spec, m, settings, k_min=m, tail=tail)
+        lp = seg_cuts(seg, DFJ_SEG_SHARE * share)["lp"]
+        warm = bool(legs) and not tail and m == m_inc and _warm(seg, legs)
+        cutoff = best_obj + 1e-6 if best_obj < math.inf else None
+        r = seg._run(max(0.1, t_cls - time.perf_counter()), warm=warm, cutoff=cutoff)
+        if r["status"] == "infeasible":
+            b = best_obj
+        else:
+            bs = [v for v in (r["bound"], lp) if v is not None]
+            b = max(bs) if bs else None
+            if b is not None and cutoff is not None:  # HiGHS prunes at the cutoff: no more is proven
+                b = min(b, best_obj)
+        got[(m, tail)] = b
+        info.append((m, tail, r["status"], r["objective"], b))
+        order = seg.order() if r["objective"] is not None else []
+        arcs = list(zip([0] + order, order + [spec.terminal]))
+        if r["objective"] is not None and r["objective"] < best_obj - 1e-7 and arcs != best_arcs and \
+                sorted(order) == dels:
+            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, t_end - time.perf_counter())))
+            if r2["status"] in ("optimal", "feasible") and r2["objective"] < best_obj - 1e-9:
+                best_obj, best_arcs = r2["objective"], arcs
+            elif best_arcs is not None:  # the arc model must hold the best route's values for `extract`
+                arc.solve_order({spec.index: best_arcs}, max(1.0, t_end - time.perf_counter()))
+        # a tail whose relaxed detours undercut the incumbent: one more explicit charge
+        if tail and b is not None and b < best_obj * (1 - settings.mip_gap) and m < MAX_SEG_J and \
+                t_end - time.perf_counter() > 2 * SEG_ORDER_S:
+            split[m] = b
+            queue += [(m, False), (m + 1, True)]
+
+    def tail_bound(m: int) -> float | None:
+        if m not in split:
+            return got.get((m, True))
+        parts = [got.get((m, False)), tail_bound(m + 1)]
+        return split[m] if None in parts else max(split[m], min(parts))
+
+    m_tail = max(1, k_min, m_inc + 1)
+    bounds = [got.get((m, False)) for m in range(k_min, m_inc + 1)] + [tail_bound(m_tail)]
+    bound = min(b for b in bounds) if bounds and all(b is not None for b in bounds) else None
+    if best_arcs is None:  # no route: infeasible when every class is, else the arc model's own search
+        if bound == math.inf:
+            return {"status": "infeasible", "objective": None, "bound": None, "termination": "segments",
+                    "runtime": time_left - max(0.0, t_end - time.perf_counter()), "segments": info}
+        return arc.solve(max(0.5, t_end - time.perf_counter()), hints=None)
+    bound = None if bound is None else min(best_obj, bound)
+    gap_ok = bound is not None and best_obj - bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9
+    return {"status": "optimal" if gap_ok else "feasible", "objective": best_obj, "bound": bound,
+            "runtime": time_left - max(0.0, t_end - time.perf_counter()), "termination": "segments",
+            "segments": info}
