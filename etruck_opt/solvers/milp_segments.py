@@ -161,7 +161,6 @@ class SegmentModel(_Builder):
             for k in charger_ids:
                 self.add(sum(into(j - 1, ("dc", "sc", "cc"), k)) == w[j, k])
                 self.add(sum(out_of(j, ("cd", "cc", "ce"), k)) == w[j, k])
-        seg_of = {}
         for q in dels:
             ins = []
             for r in range(J + 1):
@@ -169,7 +168,6 @@ class SegmentModel(_Builder):
                 o_r = out_of(r, ("dd", "dc", "de"), q)
                 self.add(sum(i_r) == sum(o_r))
                 ins.append(sum(i_r))
-            seg_of[q] = ins
             self.add(sum(ins) == 1)
         for r in range(J + 1):  # segment r ends at the end node iff it is the last active one
             nxt = u[r + 1] if r < J else 0.0
@@ -235,7 +233,6 @@ class SegmentModel(_Builder):
             for q in dels[i + 1:]:
                 if (p, q) in ypq and (q, p) in ypq:
                     self.add(ypq[(p, q)] + ypq[(q, p)] <= 1)
-        self.y_of = ypq
         self.y_ofs = [(spec, ypq)]
         self.u = u
         drive = sum(d[2] * x for r in range(J + 1) for *_, x, d in self.arcs[r])
@@ -412,9 +409,6 @@ class SegmentModel(_Builder):
             if cur[0] == "d":
                 out.append(cur[1])
         return out
-
-    def charges(self) -> int:
-        return sum(1 for j in range(1, self.J + 1) if _val(self.u[j]) > 0.5)
 
 
 def eligible(spec: TruckSpec, ctx: Ctx) -> bool:
