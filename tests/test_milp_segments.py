@@ -149,3 +149,27 @@ def test_infeasible_flexible_truck_gets_a_reason():
     plan = solve_instance(inst, "milp", time_limit=30)
     assert plan.status == "infeasible"
     assert "truck T0" in plan.reason and not plan.routes
+
+
+def test_a_saved_route_is_restored_without_a_solve():
+    """solve_segments keeps the best route's values and puts them back after a worse re-solve
+    (a time-limited re-solve used to leave a worse route in the model that the plan was built
+    from: California 1T20S seed 3 at 120 s reported 61.8 h with a 53.9 h route in hand)."""
+    from etruck_opt.solvers.milp_common import Model, Settings
+    from etruck_opt.solvers.milp_segments import _restore, _values
+
+    inst = _cluster(5, 7, 210.0)
+    ctx, spec, _ = _spec(inst)
+    arc = Model(ctx, [spec], [], Settings(mip_gap=1e-6))
+    dels = [p for p, s in enumerate(spec.stops) if s.kind == "delivery"]
+    orders = [dels, dels[::-1]]
+    res = []
+    for order in orders:
+        r = arc.solve_order({spec.index: list(zip([0] + order, order + [spec.terminal]))}, 30)
+        assert r["status"] == "optimal"
+        res.append((r["objective"], _values(arc)))
+    assert abs(res[0][0] - res[1][0]) > 1e-6  # two different routes
+    _restore(res[0][1])
+    ex = arc.extract()[0]
+    assert ex["finish"] == pytest.approx(res[0][0], abs=1e-6)
+    assert [leg["q"] for leg in ex["legs"]][:-1] == orders[0]

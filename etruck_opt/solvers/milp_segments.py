@@ -466,6 +466,16 @@ def _warm(seg: SegmentModel, legs: list[dict]) -> bool:
     return found == len(pick)
 
 
+def _values(model) -> list[tuple[Any, Any]]:
+    """The current values of all variables of `model` (to restore a route without re-solving)."""
+    return [(v, v.value) for v in list(model.m.v.values()) + list(model.m.y.values())]
+
+
+def _restore(saved: list[tuple[Any, Any]]) -> None:
+    for v, val in saved:
+        v.set_value(val, skip_validation=True)
+
+
 def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float, hints: dict | None,
                    k_min: int, arc) -> dict:
     """One flexible truck, by its number of charges m: an incumbent in the arc model `arc` from the
@@ -483,8 +493,9 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         legs = arc.extract()[0]["legs"]
         best_arcs = [(leg["p"], leg["q"]) for leg in legs]
         m_inc = sum(leg["option"].m for leg in legs)
+        saved = _values(arc)
     else:  # the order is not feasible: the classes search without a cutoff
-        best_obj, legs, best_arcs, m_inc = math.inf, [], None, k_min
+        best_obj, legs, best_arcs, m_inc, saved = math.inf, [], None, k_min, None
     dels = sorted(p for p, s in enumerate(spec.stops) if s.kind == "delivery")
     queue = [(m, False) for m in range(k_min, m_inc + 1)] + [(max(1, k_min, m_inc + 1), True)]
     got: dict[tuple[int, bool], float | None] = {}
@@ -519,8 +530,9 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
             r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, t_end - time.perf_counter())))
             if r2["status"] in ("optimal", "feasible") and r2["objective"] < best_obj - 1e-9:
                 best_obj, best_arcs = r2["objective"], arcs
-            elif best_arcs is not None:  # the arc model must hold the best route's values for `extract`
-                arc.solve_order({spec.index: best_arcs}, max(1.0, t_end - time.perf_counter()))
+                saved = _values(arc)
+            elif saved is not None:  # the arc model must hold the best route's values for `extract`
+                _restore(saved)
         # a tail whose relaxed detours undercut the incumbent: one more explicit charge
         if tail and b is not None and b < best_obj * (1 - settings.mip_gap) and m < MAX_SEG_J and \
                 t_end - time.perf_counter() > 2 * SEG_ORDER_S:
