@@ -156,7 +156,7 @@ def test_a_saved_route_is_restored_without_a_solve():
     (a time-limited re-solve used to leave a worse route in the model that the plan was built
     from: California 1T20S seed 3 at 120 s reported 61.8 h with a 53.9 h route in hand)."""
     from etruck_opt.solvers.milp_common import Model, Settings
-    from etruck_opt.solvers.milp_segments import _restore, _values
+    from etruck_opt.solvers.milp_classes import _restore, _values
 
     inst = _cluster(5, 7, 210.0)
     ctx, spec, _ = _spec(inst)

@@ -1249,7 +1249,7 @@ SEG_FIRST = 0.25  # share of the time the segment model gets before the arc mode
 def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
                   hints: dict[int, list] | None = None):
     """One truck alone. Flexible trucks ('auto') that start away from a charger: with more than
-    FULL_DFJ deliveries the segment model (`milp_segments.solve_segments`: one model per number
+    FULL_DFJ deliveries the segment model (`milp_classes.solve_segments`: one model per number
     of charges); with fewer the segment model for SEG_FIRST of the time and, if it has not proven
     optimality, the arc model (complete subtour rows) from its best route with the rest, the
     better route and the larger of the two bounds being reported. Each has instances where the
@@ -1258,7 +1258,8 @@ def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: floa
     Otherwise the arc portfolio (`_solve_arc`)."""
     from dataclasses import replace
 
-    from .milp_segments import eligible, solve_segments
+    from .milp_classes import solve_segments
+    from .milp_segments import eligible
 
     if settings.formulation not in ("auto", "segments") or not eligible(spec, ctx):
         return _solve_arc(ctx, spec, settings, time_left, hints)

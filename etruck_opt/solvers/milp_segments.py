@@ -33,10 +33,11 @@ the arc model (exact from below at the arrival, from above at the target).
 It is a *relaxation* of the arc model for its class of routes (its arcs are the first and last
 hops of the arc model's options, combined freely; gains are not clipped at capacity; the
 horizon, max duration and discrete durations are left out), so its dual bound is a valid lower
-bound for that class. `solve_segments` partitions the routes by their number of charges (exact
-classes k_min … m_inc and a tail class), bounds each with the incumbent as cutoff, and re-solves
-a better route in the arc model with its visiting order fixed (`Model.solve_order`), which gives
-the plan; the planner's plan is always the arc model's (it agrees with the simulator).
+bound for that class. `milp_classes.solve_segments` partitions the routes by their number of
+charges (exact classes k_min … m_inc and a tail class), bounds each with the incumbent as
+cutoff, and re-solves a better route in the arc model with its visiting order fixed
+(`Model.solve_order`), which gives the plan: the plan is always the arc model's (it agrees with
+the simulator).
 
 Measured (1 thread, loaded 2-core machine). California 1T20S, 30 s, mip_gap 1 %
 (`benchmarks/milp_scale.py`): 6 of 10 within 1 % (before: 4), median gap 1.00 % (3.36 %),
@@ -44,14 +45,12 @@ median 23.6 s (30.2 s); the four hard seeds keep 13–26 % gaps: their exact 2-c
 an LP of 41.9 h against a best route of 51.35 h on seed 0 (the LP mixes routes that serve a
 delivery half in one segment, half in another), its bound reaches 44.0 h in 90 s; the 1-charge
 class is proven empty in 16 s and the ≥ 3-charge class ≥ 52.2 h in 20 s. E-VRP-NL published
-routes, flexible (`benchmarks/evrpnl_routes.py`): see the note on `milp_common._solve_single`.
+routes, flexible (`benchmarks/evrpnl_routes.py`): 127/127 optimal, median 0.64 s, max 20.1 s.
 Far-charger instances of 7–9 deliveries (tests): all optimal in 0.4–5.3 s, where the arc model
 alone needs 1.5–60 s and twice stops at the limit 4–13 % above the optimum.
 """
 from __future__ import annotations
 
-import math
-import time
 from typing import Any
 
 import numpy as np
@@ -425,136 +424,3 @@ def seg_cuts(seg: SegmentModel, time_cap: float) -> dict:
 
     dfj, gsec = dfj_separator(seg.y_ofs), seg.gsec_separator()
     return cut_rounds(seg, lambda: dfj() + gsec(), time_cap)
-
-
-MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this many charges
-SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
-DFJ_SEG_SHARE = 0.15
-
-
-def _warm(seg: SegmentModel, legs: list[dict]) -> bool:
-    """Binaries of `seg` set to the arc model's route `legs` (False if it has more than J charges)."""
-    J = seg.J
-    pick: set[tuple[int, str, Any, Any]] = set()
-    r = 0
-    for leg in legs:
-        p, q, chs = leg["p"], leg["q"], list(leg["option"].chargers)
-        src = "s" if p == 0 else "d"
-        dst = "e" if q == seg.spec.terminal else "d"
-        if not chs:
-            pick.add((r, src + dst, p, q))
-            continue
-        if r + len(chs) > J:
-            return False
-        pick.add((r, src + "c", p, chs[0]))
-        r += 1
-        for k, k2 in zip(chs, chs[1:]):
-            pick.add((r, "cc", k, k2))
-            r += 1
-        pick.add((r, "c" + dst, chs[-1], q))
-    for v in seg.m.y.values():
-        if not v.fixed and (v.lb is None or v.lb <= 0):
-            v.set_value(0)
-    found = 0
-    for rr in range(J + 1):
-        for kd, a, b, x, d in seg.arcs[rr]:
-            if (rr, kd, a, b) in pick and not d[3]:
-                x.set_value(1)
-                found += 1
-    for j in range(1, J + 1):
-        seg.u[j].set_value(1 if j <= r else 0)
-    return found == len(pick)
-
-
-def _values(model) -> list[tuple[Any, Any]]:
-    """The current values of all variables of `model` (to restore a route without re-solving)."""
-    return [(v, v.value) for v in list(model.m.v.values()) + list(model.m.y.values())]
-
-
-def _restore(saved: list[tuple[Any, Any]]) -> None:
-    for v, val in saved:
-        v.set_value(val, skip_validation=True)
-
-
-def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float, hints: dict | None,
-                   k_min: int, arc) -> dict:
-    """One flexible truck, by its number of charges m: an incumbent in the arc model `arc` from the
-    hint order (m_inc charges), then one segment model per class — exactly m charges for
-    m = k_min … m_inc, and at least m_inc + 1 (the tail) — each with the incumbent as cutoff,
-    warm-started when the incumbent is in it; a better route is re-solved in the arc model with
-    its order fixed. A tail class whose bound stays below the incumbent is split into exactly m
-    and at least m + 1 (its relaxed extra charges are what undercut). The bound is the least of
-    the classes' bounds (a class with no route below the cutoff is bounded by it). `arc` holds
-    the best route on return (for `extract`)."""
-    t_end = time.perf_counter() + time_left
-    r_inc = arc.solve_order(hints, max(0.1, min(0.2 * time_left, t_end - time.perf_counter())))
-    if r_inc["status"] in ("optimal", "feasible"):
-        best_obj = r_inc["objective"]
-        legs = arc.extract()[0]["legs"]
-        best_arcs = [(leg["p"], leg["q"]) for leg in legs]
-        m_inc = sum(leg["option"].m for leg in legs)
-        saved = _values(arc)
-    else:  # the order is not feasible: the classes search without a cutoff
-        best_obj, legs, best_arcs, m_inc, saved = math.inf, [], None, k_min, None
-    dels = sorted(p for p, s in enumerate(spec.stops) if s.kind == "delivery")
-    queue = [(m, False) for m in range(k_min, m_inc + 1)] + [(max(1, k_min, m_inc + 1), True)]
-    got: dict[tuple[int, bool], float | None] = {}
-    split: dict[int, float] = {}  # tail m split into exact m + tail m + 1: its own bound, as a floor
-    info = []
-    while queue:
-        m, tail = queue.pop(0)
-        share = max(0.0, t_end - time.perf_counter() - SEG_ORDER_S) / (len(queue) + 1)
-        if share < 0.2:
-            got[(m, tail)] = None
-            info.append((m, tail, "skipped", None, None))
-            continue
-        t_cls = time.perf_counter() + share
-        seg = SegmentModel(ctx, spec, m, settings, k_min=m, tail=tail)
-        lp = seg_cuts(seg, DFJ_SEG_SHARE * share)["lp"]
-        warm = bool(legs) and not tail and m == m_inc and _warm(seg, legs)
-        cutoff = best_obj + 1e-6 if best_obj < math.inf else None
-        r = seg._run(max(0.1, t_cls - time.perf_counter()), warm=warm, cutoff=cutoff)
-        if r["status"] == "infeasible":
-            b = best_obj
-        else:
-            bs = [v for v in (r["bound"], lp) if v is not None]
-            b = max(bs) if bs else None
-            if b is not None and cutoff is not None:  # HiGHS prunes at the cutoff: no more is proven
-                b = min(b, best_obj)
-        got[(m, tail)] = b
-        info.append((m, tail, r["status"], r["objective"], b))
-        order = seg.order() if r["objective"] is not None else []
-        arcs = list(zip([0] + order, order + [spec.terminal]))
-        if r["objective"] is not None and r["objective"] < best_obj - 1e-7 and arcs != best_arcs and \
-                sorted(order) == dels:
-            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, t_end - time.perf_counter())))
-            if r2["status"] in ("optimal", "feasible") and r2["objective"] < best_obj - 1e-9:
-                best_obj, best_arcs = r2["objective"], arcs
-                saved = _values(arc)
-            elif saved is not None:  # the arc model must hold the best route's values for `extract`
-                _restore(saved)
-        # a tail whose relaxed detours undercut the incumbent: one more explicit charge
-        if tail and b is not None and b < best_obj * (1 - settings.mip_gap) and m < MAX_SEG_J and \
-                t_end - time.perf_counter() > 2 * SEG_ORDER_S:
-            split[m] = b
-            queue += [(m, False), (m + 1, True)]
-
-    def tail_bound(m: int) -> float | None:
-        if m not in split:
-            return got.get((m, True))
-        parts = [got.get((m, False)), tail_bound(m + 1)]
-        return split[m] if None in parts else max(split[m], min(parts))
-
-    m_tail = max(1, k_min, m_inc + 1)
-    bounds = [got.get((m, False)) for m in range(k_min, m_inc + 1)] + [tail_bound(m_tail)]
-    bound = min(b for b in bounds) if bounds and all(b is not None for b in bounds) else None
-    if best_arcs is None:  # no route: infeasible when every class is, else the arc model's own search
-        if bound == math.inf:
-            return {"status": "infeasible", "objective": None, "bound": None, "termination": "segments",
-                    "runtime": time_left - max(0.0, t_end - time.perf_counter()), "segments": info}
-        return arc.solve(max(0.5, t_end - time.perf_counter()), hints=None)
-    bound = None if bound is None else min(best_obj, bound)
-    gap_ok = bound is not None and best_obj - bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9
-    return {"status": "optimal" if gap_ok else "feasible", "objective": best_obj, "bound": bound,
-            "runtime": time_left - max(0.0, t_end - time.perf_counter()), "termination": "segments",
-            "segments": info}
