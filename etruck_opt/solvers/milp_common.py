@@ -44,11 +44,11 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     separated rows, → 35.8 with k_min = 1, → 37.3 with the legs cut; after 30 s incumbent 51.63 /
     bound 37.53 (gap 27 %): the chargers lie far from the deliveries and every delivery keeps a
     110–180 kWh reserve, but the LP spreads the detours thin over fractional charger options.
-  * Flexible trucks that start away from a charger are therefore solved by charge classes in the
-    *segment* formulation (`milp_segments`: the route cut at its charges, one knapsack per
-    segment; one model per number of charges, the incumbent as cutoff) — alone with more than
-    8 deliveries, for the first 25 % of the time (then this arc model from its route) with fewer
-    (`_solve_single`). California 1T20S: 6 of 10 within 1 % in 30 s (before 4), median gap
+  * Flexible trucks that start away from a charger are therefore also solved by charge classes
+    in the *segment* formulation (`milp_segments`, `milp_classes`: the route cut at its charges,
+    one knapsack per segment; one model per number of charges, the incumbent as cutoff): alone
+    when they must charge (k_min ≥ 1) and have more than 8 deliveries, else in a two-step
+    portfolio with this arc model (`_solve_single`). California 1T20S: 6 of 10 within 1 % in 30 s (before 4), median gap
     1.00 % (3.36 %), median 23.6 s; E-VRP-NL flexible routes: 127/127 optimal, median 0.64 s
     (1.16 s), max 20.1 s (26.6 s).
   * Discrete durations (flag): each charge is one of decision.charge_durations_h; the battery
@@ -1243,19 +1243,23 @@ def _drop_idle_visits(ctx: Ctx, spec: TruckSpec, acts: list) -> bool:
 PORTFOLIO_FIRST = 0.3  # share of the time the per-option model gets before the aggregated one
 
 
-SEG_FIRST = 0.25  # share of the time the segment model gets before the arc model (≤ FULL_DFJ deliveries)
+SEG_FIRST = 0.25  # k_min ≥ 1, ≤ FULL_DFJ deliveries: the segment model's share before the arc model
+ARC_FIRST = 0.4  # k_min = 0: the arc model's share before the segment model
 
 
 def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
                   hints: dict[int, list] | None = None):
-    """One truck alone. Flexible trucks ('auto') that start away from a charger: with more than
-    FULL_DFJ deliveries the segment model (`milp_classes.solve_segments`: one model per number
-    of charges); with fewer the segment model for SEG_FIRST of the time and, if it has not proven
-    optimality, the arc model (complete subtour rows) from its best route with the rest, the
-    better route and the larger of the two bounds being reported. Each has instances where the
-    other is slow (E-VRP-NL tc1c20s4cf3 route 2: arc 6 s, segments > 40 s; the 7-delivery
-    far-charger instances of tests/test_milp_segments.py: arc 10–40 s, segments ≈ 1 s).
-    Otherwise the arc portfolio (`_solve_arc`)."""
+    """One truck alone. Flexible trucks ('auto') that start away from a charger and must charge
+    (k_min ≥ 1): with more than FULL_DFJ deliveries the segment model alone
+    (`milp_classes.solve_segments`: one model per number of charges), with fewer the segment
+    model for SEG_FIRST of the time, then the arc model (complete subtour rows) from its best
+    route. When a charge-free route may be optimal (k_min = 0) the arc model first, for
+    ARC_FIRST of the time, then the segment model. Of the two results the better route and the
+    larger bound are reported. Each has instances where the other is slow: E-VRP-NL tc1c20s4cf3
+    route 2 (arc 6 s, segments > 40 s); California 1T20S scenarios whose optimum does not charge
+    (arc 6–15 s, segments first lost the proof on 10 of 66); the far-charger instances of
+    tests/test_milp_segments.py (arc 1.5–60 s and twice 4–13 % above the optimum at 60 s,
+    segments 0.4–5.3 s). Otherwise the arc portfolio (`_solve_arc`)."""
     from dataclasses import replace
 
     from .milp_classes import solve_segments
@@ -1265,24 +1269,34 @@ def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: floa
         return _solve_arc(ctx, spec, settings, time_left, hints)
     t_end = time.perf_counter() + time_left
     k_min = max(_min_charges(spec), _tour_k_min(spec))
-    small = settings.formulation == "auto" and _n_deliveries(spec) <= FULL_DFJ
-    model = Model(ctx, [spec], [], replace(settings, formulation="auto"))
-    r = solve_segments(ctx, spec, settings, time_left * (SEG_FIRST if small else 1.0), hints, k_min, model)
-    if not small or r["status"] in ("optimal", "infeasible") or time.perf_counter() >= t_end - 0.5:
-        return model, r
-    if r["objective"] is not None:
-        hints = {spec.index: [(leg["p"], leg["q"]) for leg in model.extract()[0]["legs"]]}
-    model2, r2 = _solve_arc(ctx, spec, settings, max(0.5, t_end - time.perf_counter()), hints)
-    bounds = [b for b in (r["bound"], r2["bound"]) if b is not None]
-    pick_m, pick = (model2, dict(r2)) if r2["objective"] is not None and (
-        r["objective"] is None or r2["objective"] <= r["objective"] + 1e-9) else (model, dict(r))
+
+    def segments(seconds: float, hints_):
+        model = Model(ctx, [spec], [], replace(settings, formulation="auto"))
+        return model, solve_segments(ctx, spec, settings, seconds, hints_, k_min, model)
+
+    def arc(seconds: float, hints_):
+        return _solve_arc(ctx, spec, settings, seconds, hints_)
+
+    if settings.formulation == "segments" or (k_min > 0 and _n_deliveries(spec) > FULL_DFJ):
+        return segments(time_left, hints)
+    first, second = (segments, arc) if k_min > 0 else (arc, segments)
+    m1, r1 = first(time_left * (SEG_FIRST if k_min > 0 else ARC_FIRST), hints)
+    if r1["status"] in ("optimal", "infeasible") or time.perf_counter() >= t_end - 0.5:
+        return m1, r1
+    if r1["objective"] is not None:
+        hints = {spec.index: [(leg["p"], leg["q"]) for leg in m1.extract()[0]["legs"]]}
+    m2, r2 = second(max(0.5, t_end - time.perf_counter()), hints)
+    bounds = [b for b in (r1["bound"], r2["bound"]) if b is not None]
+    pick_m, pick = (m2, dict(r2)) if r2["objective"] is not None and (
+        r1["objective"] is None or r2["objective"] <= r1["objective"] + 1e-9) else (m1, dict(r1))
     if pick["objective"] is not None and bounds:
         pick["bound"] = min(pick["objective"], max(bounds))
         if pick["objective"] - pick["bound"] <= settings.mip_gap * max(1e-9, abs(pick["objective"])) + 1e-9:
             pick["status"] = "optimal"
     elif r2["status"] == "infeasible":
-        return model2, r2
+        return m2, r2
     return pick_m, pick
+
 
 
 def _solve_arc(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
