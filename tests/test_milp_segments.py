@@ -173,3 +173,27 @@ def test_a_saved_route_is_restored_without_a_solve():
     ex = arc.extract()[0]
     assert ex["finish"] == pytest.approx(res[0][0], abs=1e-6)
     assert [leg["q"] for leg in ex["legs"]][:-1] == orders[0]
+
+
+@pytest.mark.parametrize("make,args", CASES)
+def test_the_optimal_route_is_feasible_in_its_charge_class(make, args):
+    """The segment model is a relaxation: the arc model's optimal route, with its arcs,
+    boundaries and chargers fixed, has a solution in the exact class of its number of charges,
+    and its value there is not above the arc model's."""
+    from etruck_opt.solvers.milp_classes import _warm
+    from etruck_opt.solvers.milp_common import Model, Settings
+    from etruck_opt.solvers.milp_segments import SegmentModel
+
+    inst = make(*args)
+    ref = _reference(inst)
+    ctx, spec, _ = _spec(inst)
+    pos = {s.node: p for p, s in enumerate(spec.stops) if s.kind == "delivery"}
+    order = [pos[inst.network.index[s.node]] for s in ref.routes[0].steps if s.kind == "unload"]
+    arc = Model(ctx, [spec], [], Settings(mip_gap=1e-6))
+    r = arc.solve_order({spec.index: list(zip([0] + order, order + [spec.terminal]))}, 30)
+    assert r["objective"] == pytest.approx(ref.objective, rel=1e-6)
+    legs = arc.extract()[0]["legs"]
+    m = sum(leg["option"].m for leg in legs)
+    seg = SegmentModel(ctx, spec, m, Settings(mip_gap=1e-6), k_min=m, tail=False)
+    assert _warm(seg, legs, 30)
+    assert seg._run(30, warm=True)["objective"] <= ref.objective * (1 + 1e-6) + 1e-6

@@ -19,10 +19,13 @@ SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route 
 DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
 
 
-def _warm(seg: SegmentModel, legs: list[dict]) -> bool:
-    """Binaries of `seg` set to the arc model's route `legs` (False if it has more than J charges)."""
+def _warm(seg: SegmentModel, legs: list[dict], seconds: float) -> bool:
+    """Load into `seg` a complete solution for the arc model's route `legs`: its arcs, boundaries
+    and chargers fixed, the rest (levels, curve pieces) solved, then unfixed — a MIP start HiGHS
+    accepts. False when the route does not fit (more than J charges) or no solution is found."""
     J = seg.J
     pick: set[tuple[int, str, Any, Any]] = set()
+    at: list[int] = []  # the charger of each boundary
     r = 0
     for leg in legs:
         p, q, chs = leg["p"], leg["q"], list(leg["option"].chargers)
@@ -39,18 +42,22 @@ def _warm(seg: SegmentModel, legs: list[dict]) -> bool:
             pick.add((r, "cc", k, k2))
             r += 1
         pick.add((r, "c" + dst, chs[-1], q))
-    for v in seg.m.y.values():
-        if not v.fixed and (v.lb is None or v.lb <= 0):
-            v.set_value(0)
-    found = 0
-    for rr in range(J + 1):
-        for kd, a, b, x, d in seg.arcs[rr]:
-            if (rr, kd, a, b) in pick and not d[3]:
-                x.set_value(1)
-                found += 1
-    for j in range(1, J + 1):
-        seg.u[j].set_value(1 if j <= r else 0)
-    return found == len(pick)
+        at += chs
+    route = [(x, (rr, kd, a, b) in pick and not d[3]) for rr in range(J + 1) for kd, a, b, x, d in seg.arcs[rr]]
+    if sum(on for _, on in route) != len(pick) or r != J:
+        return False
+    route += [(seg.u[j], True) for j in range(1, J + 1)]
+    route += [(x, at[j - 1] == k) for (j, k), x in seg.w.items()]
+    fixed = [x for x, _ in route if not x.fixed]
+    for x, on in route:
+        if not x.fixed:
+            x.fix(1 if on else 0)
+    try:
+        res = seg._run(max(0.1, seconds), warm=False)
+    finally:
+        for x in fixed:
+            x.unfix()
+    return res["objective"] is not None
 
 
 def _values(model) -> list[tuple[Any, Any]]:
@@ -98,7 +105,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         t_cls = time.perf_counter() + share
         seg = SegmentModel(ctx, spec, m, settings, k_min=m, tail=tail)
         lp = seg_cuts(seg, DFJ_SEG_SHARE * share)["lp"]
-        warm = bool(legs) and not tail and m == m_inc and _warm(seg, legs)
+        warm = bool(legs) and not tail and m == m_inc and _warm(seg, legs, min(2.0, 0.2 * share))
         cutoff = best_obj + 1e-6 if best_obj < math.inf else None
         r = seg._run(max(0.1, t_cls - time.perf_counter()), warm=warm, cutoff=cutoff)
         if r["status"] == "infeasible":

@@ -145,7 +145,7 @@ class SegmentModel(_Builder):
             if j > 1:
                 self.add(u[j] <= u[j - 1])
         act = [1.0] + u[1:]  # segment r is driven iff boundary r is active (segment 0 always)
-        w = {(j, k): self.binary() for j in range(1, J + 1) for k in charger_ids}
+        w = self.w = {(j, k): self.binary() for j in range(1, J + 1) for k in charger_ids}
         for j in range(1, J + 1):
             self.add(sum(w[j, k] for k in charger_ids) == u[j])
         # -------- flow
