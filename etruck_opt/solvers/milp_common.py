@@ -48,9 +48,9 @@ Model (per truck; stops = start, deliveries, end or a virtual sink):
     in the *segment* formulation (`milp_segments`, `milp_classes`: the route cut at its charges,
     one knapsack per segment; one model per number of charges, the incumbent as cutoff): alone
     when they must charge (k_min ≥ 1) and have more than 8 deliveries, else in a two-step
-    portfolio with this arc model (`_solve_single`). California 1T20S: 6 of 10 within 1 % in 30 s (before 4), median gap
-    1.00 % (3.36 %), median 23.6 s; E-VRP-NL flexible routes: 127/127 optimal, median 0.64 s
-    (1.16 s), max 20.1 s (26.6 s).
+    portfolio with this arc model (`_solve_single`). California 1T20S: 6 of 10 within 1 % in
+    30 s (before 4), median gap 0.99 % (3.36 %), median 22.6 s; E-VRP-NL flexible routes:
+    127/127 optimal, median 0.69 s (1.16 s), max 20.3 s (26.6 s).
   * Discrete durations (flag): each charge is one of decision.charge_durations_h; the battery
     reaches Φ(T(N_in) + h) at most and the charging time counts min(h, T(cap) − T(N_in)), like
     the simulator (which stops at 100 %).

@@ -40,12 +40,12 @@ cutoff, and re-solves a better route in the arc model with its visiting order fi
 the simulator).
 
 Measured (1 thread, loaded 2-core machine). California 1T20S, 30 s, mip_gap 1 %
-(`benchmarks/milp_scale.py`): 6 of 10 within 1 % (before: 4), median gap 1.00 % (3.36 %),
-median 23.6 s (30.2 s); the four hard seeds keep 13–26 % gaps: their exact 2-charge class has
+(`benchmarks/milp_scale.py`): 6 of 10 within 1 % (before: 4), median gap 0.99 % (3.36 %),
+median 22.6 s (30.2 s); the four hard seeds keep 13–26 % gaps: their exact 2-charge class has
 an LP of 41.9 h against a best route of 51.35 h on seed 0 (the LP mixes routes that serve a
 delivery half in one segment, half in another), its bound reaches 44.0 h in 90 s; the 1-charge
 class is proven empty in 16 s and the ≥ 3-charge class ≥ 52.2 h in 20 s. E-VRP-NL published
-routes, flexible (`benchmarks/evrpnl_routes.py`): 127/127 optimal, median 0.64 s, max 20.1 s.
+routes, flexible (`benchmarks/evrpnl_routes.py`): 127/127 optimal (see `milp_common`).
 Far-charger instances of 7–9 deliveries (tests): all optimal in 0.4–5.3 s, where the arc model
 alone needs 1.5–60 s and twice stops at the limit 4–13 % above the optimum.
 """
