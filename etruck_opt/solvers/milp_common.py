@@ -1257,7 +1257,7 @@ def _solve_single(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: floa
     ARC_FIRST of the time, then the segment model. Of the two results the better route and the
     larger bound are reported. Each has instances where the other is slow: E-VRP-NL tc1c20s4cf3
     route 2 (arc 6 s, segments > 40 s); California 1T20S scenarios whose optimum does not charge
-    (arc 6–15 s, segments first lost the proof on 10 of 66); the far-charger instances of
+    (arc 6–25 s; segments first lost the proof on 10 of 66); the far-charger instances of
     tests/test_milp_segments.py (arc 1.5–60 s and twice 4–13 % above the optimum at 60 s,
     segments 0.4–5.3 s). Otherwise the arc portfolio (`_solve_arc`)."""
     from dataclasses import replace
