@@ -442,6 +442,21 @@ class _Builder:
             prev_y = y
         return pwl.t[0] * use + sum(sk * d for sk, d in zip(s, deltas))
 
+    def _charge(self, use, pw: PWL, cap: float, lo: float) -> tuple[Any, Any, Any, Any]:
+        """One charge at a curve group chosen with weight `use`: arrival level n ∈ [lo, cap] and
+        target y ≥ n (both 0 when unused), T(n) exact from below and T(y) from above, and the
+        valid row T(y) − T(n) ≥ (fastest rate)·(y − n) that keeps the LP from booking negative
+        time. Returns (n, y, T(n), T(y))."""
+        n_in, y = self.var(0.0, cap), self.var(0.0, cap)
+        self.add(n_in <= cap * use)
+        self.add(n_in >= lo * use)
+        self.add(y >= n_in)
+        self.add(y <= cap * use)
+        t_in = self._pwl(n_in, use, pw, "upper")
+        t_out = self._pwl(y, use, pw, "lower")
+        self.add(t_out - t_in >= min(pw.slopes) * (y - n_in))
+        return n_in, y, t_in, t_out
+
     def _epi_lower(self, y, use, pwl: PWL):
         """τ ≥ T(y) for a convex T (one convex run): the perspective of its pieces, no binaries."""
         tau = self.var(0.0, None)
@@ -625,18 +640,9 @@ class Model(_Builder):
                 tin_all, tfull_all = 0.0, 0.0
                 for g, use in use_g.items():
                     pw = ctx.pwl(g, cap, bmin)
-                    n_in = self.var(0.0, cap)
-                    y = self.var(0.0, cap)
-                    self.add(n_in <= cap * use)
-                    self.add(n_in >= (bmin + margin) * use)
-                    self.add(y >= n_in)
-                    self.add(y <= cap * use)
-                    t_in = self._pwl(n_in, use, pw, "upper")
-                    t_out = self._pwl(y, use, pw, "lower")
+                    n_in, y, t_in, t_out = self._charge(use, pw, cap, bmin + margin)
                     sl.groups[g] = (n_in, y)
                     n_in_tot, y_tot = n_in_tot + n_in, y_tot + y
-                    # T(y) − T(n) ≥ (fastest rate)·(y − n): keeps the LP from booking negative time
-                    self.add(t_out - t_in >= min(pw.slopes) * (y - n_in))
                     ct = ct + (t_out - t_in)
                     tin_all = tin_all + t_in
                     tfull_all = tfull_all + pw.t[-1] * use

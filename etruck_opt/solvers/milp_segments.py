@@ -187,15 +187,7 @@ class SegmentModel(_Builder):
             nj, yj = 0.0, 0.0
             for g in groups:
                 use = sum(w[j, k] for k in charger_ids if ctx.group[k] == g)
-                pw = ctx.pwl(g, cap, bmin)
-                ng, yg = self.var(0.0, cap), self.var(0.0, cap)
-                self.add(ng <= cap * use)
-                self.add(ng >= (bmin + margin) * use)
-                self.add(yg >= ng)
-                self.add(yg <= cap * use)
-                t_in = self._pwl(ng, use, pw, "upper")
-                t_out = self._pwl(yg, use, pw, "lower")
-                self.add(t_out - t_in >= min(pw.slopes) * (yg - ng))
+                ng, yg, t_in, t_out = self._charge(use, ctx.pwl(g, cap, bmin), cap, bmin + margin)
                 charge_t = charge_t + (t_out - t_in)
                 nj, yj = nj + ng, yj + yg
             n_in[j], self.y_lvl[j] = nj, yj
