@@ -298,8 +298,12 @@ class SegmentModel(_Builder):
                                                        float(T[c1, c2]) + e2[2], float(E[c1, c2]),
                                                        float(En[c1, c2])))
         for (k, q), vs in via.items():
-            data = (min(v[0] for v in vs), min(v[1] for v in vs), min(v[2] for v in vs), 1,
-                    min(v[3] for v in vs), min(v[4] for v in vs), min(v[0] - v[3] for v in vs))
+            # d[4], d[5]: how much of the arc's (least) energy may be set aside before the charge
+            # at k' — the least total minus the least last hop, so that what stays counted is a
+            # lower bound on the real last hop (α-scaled, nominal); d[6]: the least last hop (α)
+            tot_a, tot_n = min(v[0] for v in vs), min(v[1] for v in vs)
+            last_a, last_n = min(v[0] - v[3] for v in vs), min(v[1] - v[4] for v in vs)
+            data = (tot_a, tot_n, min(v[2] for v in vs), 1, tot_a - last_a, tot_n - last_n, last_a)
             self._arc(J, "cd" if q != term else "ce", k, q, data)
 
     def _tail_rows(self, r: int, cons, nom, groups: list[int], act) -> Any:
