@@ -13,10 +13,13 @@ from typing import Any
 
 from .milp_common import Ctx, Settings, TruckSpec
 from .milp_segments import SegmentModel, seg_cuts
+from .milp_setpart import setpart_bound
 
 MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this many charges
 SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
 DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
+SETPART_SHARE = 0.3  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
+SETPART_MIN_DELIVERIES = 8  # trucks with more deliveries get it (the smaller are proven fast without)
 
 
 def _warm(seg: SegmentModel, legs: list[dict], seconds: float) -> bool:
@@ -91,10 +94,33 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
     else:  # the order is not feasible: the classes search without a cutoff
         best_obj, legs, best_arcs, m_inc, saved = math.inf, [], None, k_min, None
     dels = sorted(p for p, s in enumerate(spec.stops) if s.kind == "delivery")
+    info: list = []
+    # the set-partitioning bound first: on the instances that need it, it proves in seconds
+    sp_bound = None
+    if best_obj < math.inf and len(dels) > SETPART_MIN_DELIVERIES:
+        def evaluate(order: list[int]) -> float | None:
+            nonlocal best_obj, best_arcs, saved
+            arcs = list(zip([0] + order, order + [spec.terminal]))
+            if sorted(order) != dels or arcs == best_arcs:
+                return None
+            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, t_end - time.perf_counter())))
+            if r2["status"] in ("optimal", "feasible") and r2["objective"] < best_obj - 1e-9:
+                best_obj, best_arcs, saved = r2["objective"], arcs, _values(arc)
+                return best_obj
+            if saved is not None:
+                _restore(saved)
+            return None
+
+        spr = setpart_bound(ctx, spec, best_obj, SETPART_SHARE * time_left, settings.mip_gap, evaluate)
+        sp_bound = spr.bound
+        info.append(("setpart", spr.info))
+        if sp_bound is not None and best_obj - sp_bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9:
+            return {"status": "optimal", "objective": best_obj, "bound": min(best_obj, sp_bound),
+                    "runtime": time_left - max(0.0, t_end - time.perf_counter()), "termination": "setpart",
+                    "segments": info}
     queue = [(m, False) for m in range(k_min, m_inc + 1)] + [(max(1, k_min, m_inc + 1), True)]
     got: dict[tuple[int, bool], float | None] = {}
     split: dict[int, float] = {}  # tail m split into exact m + tail m + 1: its own bound, as a floor
-    info = []
     while queue:
         m, tail = queue.pop(0)
         share = max(0.0, t_end - time.perf_counter() - SEG_ORDER_S) / (len(queue) + 1)
@@ -147,6 +173,8 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
             return {"status": "infeasible", "objective": None, "bound": None, "termination": "segments",
                     "runtime": time_left - max(0.0, t_end - time.perf_counter()), "segments": info}
         return arc.solve(max(0.5, t_end - time.perf_counter()), hints=None)
+    if sp_bound is not None:
+        bound = sp_bound if bound is None else max(bound, sp_bound)
     bound = None if bound is None else min(best_obj, bound)
     gap_ok = bound is not None and best_obj - bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9
     return {"status": "optimal" if gap_ok else "feasible", "objective": best_obj, "bound": bound,

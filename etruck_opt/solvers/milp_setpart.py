@@ -1,0 +1,661 @@
+"""A set-partitioning lower bound for one flexible truck (issue #3), for the instances where the
+arc and segment models leave a gap (California 1T20S: 13–27 % at 30 s on four of ten seeds).
+
+A route is cut at its charger stops into *segments*: start or charger → some deliveries →
+charger or end. A route is a chain of segments that covers every delivery once. This module
+bounds the best route from below by a relaxation that decouples the segments:
+
+* **Charging telescoped per segment.** With L_j the level on leaving the j-th segment's source
+  and A_j = L_{j-1} − E_{j-1} the nominal level on arrival at its charger (E nominal energy: the
+  MILP charges from the nominal level, its α-levels only guard the reserves), the charging time is
+  Σ_j φ_c(L_j) − φ_c(A_j) (φ_c the charger's curve PWL of the MILP). Regrouped, segment j
+  contributes [source is a charger]·φ_src(L_j) − [sink is a charger]·φ_sink(L_j − E_j), which
+  depends on its own L_j only. Dropping the coupling A_j ≤ L_j, each segment takes its best
+  L_j in [b_min + req_j, cap] (req_j: its energy requirement, masks and reserves included); the
+  start's level is b0.
+* **A segment pool by dynamic programming** over delivery subsets from each source: for each
+  (source, set, last delivery) the least driving time, the least α-energy and a lower bound on
+  the requirement, each minimised on its own (so every real ordering costs at least as much).
+  Exact feasibility is kept where it matters: a state survives only if some ordering meets every
+  arrival requirement (the least energy is the best for every extension).
+* **Master**: columns = segments; each delivery once, one segment from the start, one into the
+  end, flow conservation at each charger. Its LP is solved by column generation (the pricing is
+  a scan of the pool), with connectivity cuts (a set of chargers the chain never enters serves
+  nothing; exact by min-cut) and subset-row cuts on triplets of deliveries. Given an incumbent,
+  reduced-cost fixing removes every segment that cannot be in a better route, and the integer
+  master over what remains (connectivity cuts added lazily) gives the relaxation's optimum.
+
+Measured on California 1T20S (see `benchmarks/milp_scale.py`) in the docstring of
+`setpart_bound`. Applies to flexible trucks that start away from a charger, end at a node, and
+have at most MAX_DELIVERIES deliveries; others get None.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .milp_common import Ctx, TruckSpec
+
+MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
+MAX_STATES = 6_000_000  # per source: beyond this the pool is not built (None)
+CHUNK = 8  # bits per lookup table in the pricing
+SRC_PER_ROUND = 30  # subset-row cuts added per round
+ARTIFICIAL = 1e4
+MAX_INTEGER_POOL = 20_000  # segments: a larger integer master is not attempted
+
+
+@dataclass
+class Pool:
+    """Segments: source (0 = start, 1 … nc = chargers), sink (1 … nc = chargers, nc + 1 = end),
+    delivery bit mask (bit i = the i-th delivery stop in `dels`) and cost (hours)."""
+
+    src: np.ndarray
+    snk: np.ndarray
+    S: np.ndarray
+    cost: np.ndarray
+    dels: list[int]
+    nc: int
+    const: float  # unloading hours and the start time: in every route
+    states: int = 0
+
+    def take(self, ix: np.ndarray) -> "Pool":
+        return Pool(self.src[ix], self.snk[ix], self.S[ix], self.cost[ix], self.dels, self.nc, self.const,
+                    self.states)
+
+    def __len__(self) -> int:
+        return len(self.S)
+
+
+def applicable(spec: TruckSpec, ctx: Ctx) -> bool:
+    n = sum(1 for s in spec.stops if s.kind == "delivery")
+    return (spec.flexible and not spec.empty and spec.start_charger < 0 and not spec.blocked and len(ctx.cn) > 0
+            and 2 <= n <= MAX_DELIVERIES and spec.stops[spec.terminal].kind == "end")
+
+
+def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.ndarray, t0: np.ndarray,
+        mask: np.ndarray, budget: float):
+    """States (S, last, least time, least α-energy, least nominal energy, requirement bound before
+    `last`) of paths from
+    one source through the deliveries S ending at `last`, each with some ordering that meets every
+    earlier arrival requirement (`last`'s own is checked by the caller: it depends on what follows)."""
+    n = len(e0)
+    j = np.arange(n)
+    ok = np.isfinite(e0) & np.isfinite(t0) & (e0 <= budget)
+    S = np.left_shift(1, j[ok]).astype(np.int64)
+    L, cT, cE, cN = j[ok], t0[ok], e0[ok], en0[ok]
+    rq = np.full(len(S), -np.inf)
+    out = [(S, L, cT, cE, cN, rq)]
+    total = len(S)
+    while len(S):
+        rq_ext = np.maximum(rq, cE + mask[L])  # `last` is followed by another delivery
+        alive = rq_ext <= budget
+        S, L, cT, cE, cN, rq_ext = S[alive], L[alive], cT[alive], cE[alive], cN[alive], rq_ext[alive]
+        if not len(S):
+            break
+        nS, nL, pL = np.repeat(S, n), np.tile(j, len(S)), np.repeat(L, n)
+        nE = np.repeat(cE, n) + E[pL, nL]
+        keep = (((nS >> nL) & 1) == 0) & (nE <= budget) & np.isfinite(nE)
+        nS = nS[keep] | np.left_shift(1, nL[keep]).astype(np.int64)
+        nL, nE = nL[keep], nE[keep]
+        nT = np.repeat(cT, n)[keep] + T[pL[keep], nL]
+        nN = np.repeat(cN, n)[keep] + En[pL[keep], nL]
+        nR = np.repeat(rq_ext, n)[keep]
+        if not len(nS):
+            break
+        key = nS * 64 + nL
+        o = np.argsort(key, kind="stable")
+        key, nT, nE, nN, nR = key[o], nT[o], nE[o], nN[o], nR[o]
+        first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        S, L = key[first] // 64, (key[first] % 64).astype(int)
+        cT, cE, cN, rq = (np.minimum.reduceat(a, first) for a in (nT, nE, nN, nR))
+        total += len(S)
+        if total > MAX_STATES:
+            return None
+        out.append((S, L, cT, cE, cN, rq))
+    return [np.concatenate(a) for a in zip(*out)]
+
+
+class _Curves:
+    """Each charger's curve PWL T(b) (the MILP's), evaluated clamped to [b_min, cap]."""
+
+    def __init__(self, ctx: Ctx, spec: TruckSpec):
+        self.pw = [ctx.pwl(ctx.group[k], spec.cap, spec.bmin) for k in range(len(ctx.cn))]
+        self.cap, self.bmin = spec.cap, spec.bmin
+
+    def phi(self, k: int, x: np.ndarray) -> np.ndarray:
+        p = self.pw[k]
+        return np.interp(np.clip(x, self.bmin, self.cap), p.b, p.t)
+
+    def middle(self, a: int, k: int, lo: np.ndarray, E: np.ndarray) -> np.ndarray:
+        """min over L ∈ [lo, cap] of φ_a(L) − φ_k(L − E): a PWL in L, least at an end or a knot."""
+        cap = self.cap
+        cands = [lo, np.full_like(lo, cap)]
+        cands += [np.full_like(lo, b) for b in self.pw[a].b]
+        cands += [b + E for b in self.pw[k].b]
+        best = np.full_like(lo, np.inf)
+        for L in cands:
+            L = np.clip(L, lo, cap)
+            best = np.minimum(best, self.phi(a, L) - self.phi(k, L - E))
+        return best
+
+
+def segment_pool(ctx: Ctx, spec: TruckSpec) -> Pool | None:
+    """Every segment of the relaxation (see the module docstring), the least cost per (source,
+    deliveries, sink). None when a source has more than MAX_STATES states."""
+    stops = spec.stops
+    dels = [p for p, s in enumerate(stops) if s.kind == "delivery"]
+    dn = np.array([stops[p].node for p in dels])
+    Eh, En, Tt = ctx.ehat, ctx.e, ctx.tau
+    Ed = Eh[np.ix_(dn, dn)].copy()
+    np.fill_diagonal(Ed, np.inf)
+    Edn = En[np.ix_(dn, dn)]
+    Td = Tt[np.ix_(dn, dn)]
+    mask = np.array([stops[p].mask_lb for p in dels])
+    mlast = np.array([stops[p].mask_lb if stops[p].mask_lb_last is None else stops[p].mask_lb_last for p in dels])
+    start, end = stops[0].node, stops[spec.terminal].node
+    need_end = stops[spec.terminal].mask_lb
+    cn = [int(c) for c in ctx.cn]
+    nc = len(cn)
+    curves = _Curves(ctx, spec)
+    srcs, sinks = [start] + cn, cn + [end]
+    blocks = []
+    n_states = 0
+
+    def g_of(i: int, kk: int, E: np.ndarray, req: np.ndarray) -> np.ndarray:
+        """The segment's share of the charging time (see the module docstring): E its nominal
+        energy (the charging time runs from the nominal arrival level), req its α-requirement."""
+        to_end = kk == nc
+        if i == 0:
+            return np.zeros_like(E) if to_end else -curves.phi(kk, spec.b0 - E)
+        lo = spec.bmin + req
+        return curves.phi(i - 1, lo) if to_end else curves.middle(i - 1, kk, lo, E)
+
+    for i, u in enumerate(srcs):
+        budget = (spec.b0 if i == 0 else spec.cap) - spec.bmin
+        st = _dp(Ed, Edn, Td, Eh[u, dn], En[u, dn], Tt[u, dn], mask, budget)
+        if st is None:
+            return None
+        S, L, cT, cE, cN, rq = st
+        n_states += len(S)
+        for kk, v in enumerate(sinks):
+            to_end = kk == nc
+            need = need_end if to_end else 0.0
+            if len(S):
+                E = cE + Eh[dn[L], v]
+                EN = cN + En[dn[L], v]
+                req = np.maximum(np.maximum(rq, cE + (mlast if to_end else mask)[L]), E + need)
+                ok = (req <= budget) & np.isfinite(E) & np.isfinite(Tt[dn[L], v])
+                if ok.any():
+                    c = cT[ok] + Tt[dn[L[ok]], v] + g_of(i, kk, EN[ok], req[ok])
+                    s_ = S[ok]
+                    o = np.lexsort((c, s_))
+                    s_, c = s_[o], c[o]
+                    f = np.r_[True, s_[1:] != s_[:-1]]
+                    blocks.append((np.full(f.sum(), i), np.full(f.sum(), kk + 1), s_[f], c[f]))
+            e_uv = float(Eh[u, v])
+            if v != u and not (i == 0 and to_end) and np.isfinite(e_uv) and np.isfinite(Tt[u, v]) and \
+                    e_uv + need <= budget:  # straight from source to sink (a double charge)
+                E1, r1 = np.array([float(En[u, v])]), np.array([e_uv + need])
+                blocks.append((np.array([i]), np.array([kk + 1]), np.zeros(1, dtype=np.int64),
+                               Tt[u, v] + g_of(i, kk, E1, r1)))
+    if not blocks:
+        return None
+    src, snk, S, cost = (np.concatenate(a) for a in zip(*blocks))
+    const = spec.t0 + sum(stops[p].unload for p in dels)
+    return Pool(src.astype(np.int64), snk.astype(np.int64), S.astype(np.int64), cost.astype(float), dels, nc,
+                const, n_states)
+
+
+# ---------------------------------------------------------------------------------- cuts
+@dataclass(frozen=True)
+class _Conn:
+    """A set Z of chargers (bit mask over 1 … nc) and a delivery i: the flow of segments into Z
+    is at least the share of i served by segments leaving Z (i is served once, so if any such
+    segment is used the chain must enter Z)."""
+
+    Z: int
+    i: int
+    nc: int
+    lo: float = 0.0
+    up: float = math.inf
+
+    def coef(self, src, snk, S):
+        ina = (src >= 1) & (((self.Z >> src) & 1) == 1)
+        inb = (snk >= 1) & (snk <= self.nc) & (((self.Z >> snk) & 1) == 1)
+        return (~ina & inb).astype(float) - (ina & (((S >> self.i) & 1) == 1)).astype(float)
+
+
+@dataclass(frozen=True)
+class _SubsetRow:
+    """Three deliveries T: at most one segment serves two or more of them."""
+
+    T: int
+    lo: float = -math.inf
+    up: float = 1.0
+
+    def coef(self, src, snk, S):
+        return (np.bitwise_count(S & self.T) >= 2).astype(float)
+
+
+def _coef_base(n: int, nc: int, src: int, snk: int, S: int) -> tuple[list[int], list[float]]:
+    rows = [i for i in range(n) if (S >> i) & 1]
+    vals = [1.0] * len(rows)
+    if src == 0:
+        rows.append(n)
+        vals.append(1.0)
+    if snk == nc + 1:
+        rows.append(n + 1)
+        vals.append(1.0)
+    if src != snk:
+        if 1 <= snk <= nc:
+            rows.append(n + 1 + snk)
+            vals.append(1.0)
+        if src >= 1:
+            rows.append(n + 1 + src)
+            vals.append(-1.0)
+    return rows, vals
+
+
+def _highs():
+    import highspy
+    from pyomo.common.tee import capture_output
+
+    with capture_output(capture_fd=True):  # HiGHS prints a banner on stdout when constructed
+        h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    return h
+
+
+class Master:
+    """The set-partitioning master over a pool: LP by column generation with cuts, reduced-cost
+    fixing, and the integer master."""
+
+    def __init__(self, pool: Pool):
+        self.pool = pool
+        self.n, self.nc = len(pool.dels), pool.nc
+        self.nbase = self.n + 2 + self.nc
+        self.cuts: list = []
+        self.h = h = _highs()
+        rhs = np.r_[np.ones(self.n + 2), np.zeros(self.nc)]
+        for r in range(self.nbase):
+            h.addRow(float(rhs[r]), float(rhs[r]), 0, np.array([], dtype=np.int32), np.array([]))
+        for r in range(self.n + 2):  # artificials keep the first LPs feasible
+            h.addCol(ARTIFICIAL, 0.0, math.inf, 1, np.array([r], dtype=np.int32), np.array([1.0]))
+        self.cols: list[tuple[int, int, int]] = []  # the LP's columns: (src, snk, S)
+        self.col_cost: list[float] = []
+        self.in_lp = np.zeros(len(pool), dtype=bool)
+        self.lp: float | None = None
+        self.duals: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ columns
+    def _coef(self, src: int, snk: int, S: int) -> tuple[list[int], list[float]]:
+        rows, vals = _coef_base(self.n, self.nc, src, snk, S)
+        a1, b1, s1 = np.array([src]), np.array([snk]), np.array([S], dtype=np.int64)
+        for r, cut in enumerate(self.cuts):
+            v = float(cut.coef(a1, b1, s1)[0])
+            if v:
+                rows.append(self.nbase + r)
+                vals.append(v)
+        return rows, vals
+
+    def _add(self, ix: np.ndarray) -> None:
+        p = self.pool
+        for k in ix:
+            key = (int(p.src[k]), int(p.snk[k]), int(p.S[k]))
+            rows, vals = self._coef(*key)
+            self.h.addCol(float(p.cost[k]), 0.0, math.inf, len(rows), np.array(rows, dtype=np.int32),
+                          np.array(vals))
+            self.cols.append(key)
+            self.col_cost.append(float(p.cost[k]))
+        self.in_lp[ix] = True
+
+    def reduced(self, y: np.ndarray) -> np.ndarray:
+        p, n, nc = self.pool, self.n, self.nc
+        red = p.cost.copy()
+        bits = (np.arange(1 << CHUNK)[:, None] >> np.arange(CHUNK)) & 1
+        for q in range(0, n, CHUNK):
+            pi = np.zeros(CHUNK)
+            pi[:min(CHUNK, n - q)] = y[q:min(n, q + CHUNK)]
+            red -= (bits @ pi)[(p.S >> q) & ((1 << CHUNK) - 1)]
+        ych = np.r_[0.0, y[n + 2:self.nbase], 0.0]
+        red -= np.where(p.src == 0, y[n], 0.0) + np.where(p.snk == nc + 1, y[n + 1], 0.0)
+        red -= np.where(p.src == p.snk, 0.0, ych[p.snk] - ych[p.src])
+        for r, cut in enumerate(self.cuts):
+            s = y[self.nbase + r]
+            if abs(s) > 1e-12:
+                red -= s * cut.coef(p.src, p.snk, p.S)
+        return red
+
+    def solve_lp(self, t_end: float, batch: int = 300) -> tuple[float | None, np.ndarray | None]:
+        """Column generation to a fully priced LP (None on time out). Returns (LP value, reduced
+        costs of the pool)."""
+        import highspy
+
+        while True:
+            self.h.setOptionValue("time_limit", float(max(0.05, t_end - time.perf_counter())))
+            self.h.run()
+            if self.h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+                return None, None
+            y = np.asarray(self.h.getSolution().row_dual)
+            red = self.reduced(y)
+            red_new = np.where(self.in_lp, np.inf, red)
+            neg = int((red_new < -1e-7).sum())
+            if not neg:
+                self.lp = float(self.h.getInfo().objective_function_value)
+                self.duals = y
+                return self.lp, red
+            if time.perf_counter() >= t_end:
+                return None, None
+            k = min(batch, neg)
+            self._add(np.argpartition(red_new, k - 1)[:k])
+
+    def fix(self, red: np.ndarray, room: float) -> np.ndarray:
+        """Reduced-cost fixing: keep the segments that can be in a solution within `room` of the LP
+        (valid for the fully priced LP whose reduced costs `red` are). Returns `red` of those kept."""
+        keep = np.flatnonzero((red <= room + 1e-7) | self.in_lp)
+        self.pool = self.pool.take(keep)
+        self.in_lp = self.in_lp[keep]
+        return red[keep]
+
+    # ------------------------------------------------------------------ cuts
+    def support(self) -> list[tuple[tuple[int, int, int], float]]:
+        x = np.asarray(self.h.getSolution().col_value)
+        off = self.n + 2
+        return [(self.cols[j - off], float(x[j])) for j in np.flatnonzero(x > 1e-9) if j >= off]
+
+    def sep_conn(self) -> list:
+        import networkx as nx
+
+        n, nc = self.n, self.nc
+        G = nx.DiGraph()
+        cover: dict[tuple[int, int], float] = {}
+        for (a, b, S), v in self.support():
+            if 1 <= b <= nc and a != b:
+                G.add_edge(a, b, capacity=(G[a][b]["capacity"] if G.has_edge(a, b) else 0.0) + v)
+            if a >= 1:
+                for i in range(n):
+                    if (S >> i) & 1:
+                        cover[(i, a)] = cover.get((i, a), 0.0) + v
+        have = set(self.cuts)
+        out = []
+        for i in range(n):
+            H = G.copy()
+            H.add_node(0)
+            tot = 0.0
+            for (ii, a), v in cover.items():
+                if ii == i:
+                    H.add_edge(a, "T", capacity=v)
+                    tot += v
+            if tot < 1e-6:
+                continue
+            f, (_, side) = nx.minimum_cut(H, 0, "T")
+            if f < tot - 1e-5:
+                Z = sum(1 << a for a in side if a != "T")
+                cut = _Conn(Z, i, nc)
+                if Z and cut not in have:
+                    out.append(cut)
+                    have.add(cut)
+        return out
+
+    def sep_subset_rows(self) -> list:
+        sup = self.support()
+        if not sup:
+            return []
+        Ss = np.array([S for (_, _, S), _ in sup], dtype=np.int64)
+        xs = np.array([v for _, v in sup])
+        have = set(self.cuts)
+        found = []
+        for a, b, c in itertools.combinations(range(self.n), 3):
+            T = (1 << a) | (1 << b) | (1 << c)
+            lhs = xs[np.bitwise_count(Ss & T) >= 2].sum()
+            if lhs > 1.0 + 1e-4 and _SubsetRow(T) not in have:
+                found.append((lhs, T))
+        found.sort(reverse=True)
+        return [_SubsetRow(T) for _, T in found[:SRC_PER_ROUND]]
+
+    def add_cuts(self, cuts: list) -> None:
+        if not self.cols:
+            return
+        a = np.array([c[0] for c in self.cols])
+        b = np.array([c[1] for c in self.cols])
+        S = np.array([c[2] for c in self.cols], dtype=np.int64)
+        off = self.n + 2
+        for cut in cuts:
+            self.cuts.append(cut)
+            v = cut.coef(a, b, S)
+            nz = np.flatnonzero(v)
+            self.h.addRow(cut.lo, cut.up, len(nz), (off + nz).astype(np.int32), v[nz])
+
+    def _matrix(self, src: np.ndarray, snk: np.ndarray, S: np.ndarray, cuts: list | None = None):
+        """The master's rows (base, then `cuts`: default all) for the columns (src, snk, S), as a
+        sparse matrix."""
+        cuts = self.cuts if cuts is None else cuts
+        from scipy.sparse import coo_matrix
+
+        n, nc, k = self.n, self.nc, np.arange(len(S))
+        rows, cols, vals = [], [], []
+        for i in range(n):
+            on = np.flatnonzero((S >> i) & 1)
+            rows.append(np.full(len(on), i)), cols.append(on), vals.append(np.ones(len(on)))
+        for r, sel, v in ((n, src == 0, 1.0), (n + 1, snk == nc + 1, 1.0)):
+            rows.append(np.full(sel.sum(), r)), cols.append(k[sel]), vals.append(np.full(sel.sum(), v))
+        moved = src != snk
+        sel = moved & (snk >= 1) & (snk <= nc)
+        rows.append(n + 1 + snk[sel]), cols.append(k[sel]), vals.append(np.ones(sel.sum()))
+        sel = moved & (src >= 1)
+        rows.append(n + 1 + src[sel]), cols.append(k[sel]), vals.append(-np.ones(sel.sum()))
+        for r, cut in enumerate(cuts):
+            v = cut.coef(src, snk, S)
+            on = np.flatnonzero(v)
+            rows.append(np.full(len(on), self.nbase + r)), cols.append(on), vals.append(v[on])
+        return coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                          shape=(self.nbase + len(cuts), len(S)))
+
+    # ------------------------------------------------------------------ integer master
+    def integer(self, t_end: float, cutoff: float | None, pool: Pool | None = None) -> dict:
+        """The integer master over `pool` (default: the fixed pool): the base rows and the cuts that
+        bind at the last LP (all of them are dense: 165 nonzeros per column on 1T20S seed 0, and
+        HiGHS stalls on them; leaving some out keeps it a relaxation), connectivity cuts added
+        lazily. Returns
+        {'status': optimal | bound | none, 'value', 'bound', 'segments'} in master units."""
+        import highspy
+
+        p = self.pool if pool is None else pool
+        h = _highs()
+        h.setOptionValue("mip_rel_gap", 1e-6)
+        h.setOptionValue("presolve", "off")  # its probing stalls on these wide columns (56k: > 36 s)
+        rhs = np.r_[np.ones(self.n + 2), np.zeros(self.nc)]
+        active = [c for r, c in enumerate(self.cuts)
+                  if self.duals is not None and abs(self.duals[self.nbase + r]) > 1e-9]
+        lo = np.r_[rhs, [c.lo for c in active]]
+        up = np.r_[rhs, [c.up for c in active]]
+        h.addRows(len(lo), lo, up, 0, np.zeros(len(lo), dtype=np.int32), np.array([], dtype=np.int32),
+                  np.array([]))
+        A = self._matrix(p.src, p.snk, p.S, cuts=active).tocsc()
+        h.addCols(len(p), p.cost, np.zeros(len(p)), np.ones(len(p)), A.nnz, A.indptr[:-1].astype(np.int32),
+                  A.indices.astype(np.int32), A.data.astype(float))
+        nk = len(p)
+        h.changeColsIntegrality(nk, np.arange(nk, dtype=np.int32), np.array([highspy.HighsVarType.kInteger] * nk))
+        if cutoff is not None:
+            h.setOptionValue("objective_bound", float(cutoff))
+        best_bound = -math.inf
+        while True:
+            left = t_end - time.perf_counter()
+            if left <= 0.05:
+                return {"status": "bound", "bound": best_bound, "value": None, "segments": []}
+            h.setOptionValue("time_limit", float(left))
+            h.run()
+            st, info = h.getModelStatus(), h.getInfo()
+            if st == highspy.HighsModelStatus.kInfeasible:  # nothing below the cutoff
+                return {"status": "none", "bound": math.inf, "value": None, "segments": []}
+            if st != highspy.HighsModelStatus.kOptimal:
+                bd = float(info.mip_dual_bound)
+                return {"status": "bound", "bound": max(best_bound, bd) if np.isfinite(bd) else best_bound,
+                        "value": None, "segments": []}
+            best_bound = max(best_bound, float(info.mip_dual_bound))
+            x = np.asarray(h.getSolution().col_value)
+            used = [(int(p.src[k]), int(p.snk[k]), int(p.S[k])) for k in np.flatnonzero(x > 0.5)]
+            reach, grew = {0}, True
+            while grew:
+                grew = False
+                for a, b, _ in used:
+                    if a in reach and b not in reach:
+                        reach.add(b)
+                        grew = True
+            bad = [u for u in used if u[0] not in reach]
+            if not bad:
+                return {"status": "optimal", "bound": float(info.objective_function_value),
+                        "value": float(info.objective_function_value), "segments": used}
+            Z = 0
+            for a, b, _ in bad:
+                Z |= 1 << a
+                if b <= self.nc:
+                    Z |= 1 << b
+            served = [i for _, _, S in bad for i in range(self.n) if (S >> i) & 1]
+            cut = _Conn(Z, served[0] if served else 0, self.nc)
+            v = cut.coef(p.src, p.snk, p.S)
+            nz = np.flatnonzero(v)
+            h.addRow(cut.lo, cut.up, len(nz), nz.astype(np.int32), v[nz])
+
+
+def _order(ctx: Ctx, spec: TruckSpec, pool: Pool, segments: list[tuple[int, int, int]]) -> list[int]:
+    """Delivery stop indices in visiting order for a master solution: the segments chained from
+    the start (an Euler trail over the chargers), each segment's deliveries in the order of least
+    driving time (Held–Karp)."""
+    nc = pool.nc
+    left = list(segments)
+    trail, at = [], 0
+    while left:
+        nxt = [s for s in left if s[0] == at]
+        if not nxt:
+            break
+        # prefer a segment that does not end the trail while others remain
+        nxt.sort(key=lambda s: (s[1] == nc + 1, -bin(s[2]).count("1")))
+        seg = nxt[0]
+        left.remove(seg)
+        trail.append(seg)
+        at = seg[1]
+    nodes = [spec.stops[0].node] + [int(c) for c in ctx.cn] + [spec.stops[spec.terminal].node]
+    order: list[int] = []
+    for a, b, S in trail:
+        members = [i for i in range(len(pool.dels)) if (S >> i) & 1]
+        order += [pool.dels[i] for i in _held_karp(ctx, [spec.stops[pool.dels[i]].node for i in members],
+                                                    nodes[a], nodes[b], members)]
+    return order
+
+
+def _held_karp(ctx: Ctx, pts: list[int], u: int, v: int, ids: list[int]) -> list[int]:
+    """The least-time path u → all pts → v; returns ids in its order."""
+    m = len(pts)
+    if m <= 1:
+        return list(ids)
+    T = ctx.tau
+    best: dict[tuple[int, int], tuple[float, int]] = {(1 << k, k): (float(T[u, pts[k]]), -1) for k in range(m)}
+    for size in range(2, m + 1):
+        for comb in itertools.combinations(range(m), size):
+            S = sum(1 << k for k in comb)
+            for k in comb:
+                prev = S & ~(1 << k)
+                best[(S, k)] = min((best[(prev, j)][0] + float(T[pts[j], pts[k]]), j)
+                                   for j in comb if j != k and (prev, j) in best)
+    full = (1 << m) - 1
+    k = min(range(m), key=lambda k: best[(full, k)][0] + float(T[pts[k], v]))
+    out, S = [], full
+    while k != -1:
+        out.append(ids[k])
+        S, k = S & ~(1 << k), best[(S, k)][1]
+    return out[::-1]
+
+
+@dataclass
+class Result:
+    bound: float | None  # a lower bound on the truck's objective (None: nothing proven)
+    order: list[int] = field(default_factory=list)  # the relaxation's best route (delivery stops), if solved
+    value: float | None = None  # that route's relaxed cost
+    info: dict = field(default_factory=dict)
+
+
+def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, gap: float = 0.01,
+                  evaluate=None) -> Result:
+    """A lower bound on the best route of `spec` (module docstring). With an incumbent `ub` the
+    pool is fixed by reduced costs and the integer master is solved; it stops once the bound is
+    within `gap` of `ub`. The bound is never above `ub` (HiGHS prunes at it)."""
+    t0 = time.perf_counter()
+    t_end = t0 + time_cap
+    info: dict = {}
+    if not applicable(spec, ctx):
+        return Result(None, info={"skipped": "not applicable"})
+    pool = segment_pool(ctx, spec)
+    info["pool_s"] = time.perf_counter() - t0
+    if pool is None:
+        return Result(None, info={"skipped": "pool too large", **info})
+    info["segments"], info["states"] = len(pool), pool.states
+    M = Master(pool)
+    const = pool.const
+    lb = -math.inf
+    rounds = 0
+    red = None
+
+    def done() -> bool:
+        return ub is not None and lb >= ub * (1 - gap) - 1e-9
+
+    last_lp = None
+    while time.perf_counter() < t_end and not done():
+        lp, red = M.solve_lp(t_end)
+        if lp is None:
+            break
+        lb, last_lp = max(lb, lp + const), lp + const
+        rounds += 1
+        if ub is not None:
+            red = M.fix(red, ub - (lp + const))
+        if done():
+            break
+        cuts = M.sep_conn()
+        if not cuts:
+            cuts = M.sep_subset_rows()
+        if not cuts:
+            break
+        M.add_cuts(cuts)
+    info.update(lp_rounds=rounds, cuts=len(M.cuts), lp_bound=lb, lp_s=time.perf_counter() - t0)
+    bound = lb if np.isfinite(lb) else None
+    res = Result(bound, info=info)
+    if done() or red is None or ub is None or time.perf_counter() >= t_end:
+        return _cap(res, ub)
+
+    def consider(r: dict) -> None:  # a master route: its real cost, and a tighter fixing
+        nonlocal ub
+        if r["status"] != "optimal" or evaluate is None:
+            return
+        order = _order(ctx, spec, M.pool, r["segments"])
+        val = evaluate(order)
+        if val is not None and (ub is None or val < ub - 1e-9):
+            ub = val
+            res.order, res.value = order, val
+
+    # a small fixed pool: the integer master for the bound (and its route)
+    red = M.fix(red, ub - last_lp)
+    info["pool_fixed"] = len(M.pool)
+    if len(M.pool) > MAX_INTEGER_POOL:
+        info["integer"] = "skipped: pool too large"
+        return _cap(res, ub)
+    r = M.integer(t_end, ub - const + 1e-6)
+    info.update(integer=r["status"], integer_s=time.perf_counter() - t0)
+    if r["status"] == "none":
+        lb = ub
+    elif r["status"] == "optimal":
+        lb = max(lb, r["value"] + const)
+        consider(r)
+    elif np.isfinite(r["bound"]):
+        lb = max(lb, r["bound"] + const)
+    res.bound = lb
+    return _cap(res, ub)
+
+
+def _cap(res: Result, ub: float | None) -> Result:
+    if res.bound is not None and ub is not None:
+        res.bound = min(res.bound, ub)
+    return res

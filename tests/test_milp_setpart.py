@@ -1,0 +1,96 @@
+"""The set-partitioning bound of a flexible truck (`solvers.milp_setpart`): a valid lower bound
+of the arc model's optimum on far-charger instances (the references of test_milp_segments: the
+arc model alone, solved to optimality), tight enough to matter, and the integer master over the
+fixed pool proves the optimum."""
+import math
+
+import numpy as np
+import pytest
+
+from test_milp_segments import _cluster, _reference, _spec, _strip
+
+CASES = [(_cluster, (5, 7, 210.0)), (_cluster, (2, 7, 210.0)), (_cluster, (0, 9, 230.0)), (_strip, (3,))]
+
+
+@pytest.mark.parametrize("make,args", CASES)
+def test_lp_bound_is_valid_and_tight(make, args):
+    from etruck_opt.solvers.milp_setpart import setpart_bound
+
+    inst = make(*args)
+    opt = _reference(inst).objective
+    ctx, spec, _ = _spec(inst)
+    r = setpart_bound(ctx, spec, None, 60.0)
+    assert r.bound is not None
+    assert r.bound <= opt * (1 + 1e-6) + 1e-6
+    assert r.bound >= 0.9 * opt  # measured 0.93–1.00 of the optimum on these
+    assert r.info["lp_rounds"] >= 1
+
+
+@pytest.mark.parametrize("make,args", CASES)
+def test_integer_master_proves_the_optimum(make, args):
+    """With the optimum as incumbent the fixed pool is small; its integer master's optimum is a
+    bound that may not exceed the optimum (it is capped there) and closes the gap."""
+    from etruck_opt.solvers.milp_setpart import setpart_bound
+
+    inst = make(*args)
+    opt = _reference(inst).objective
+    ctx, spec, _ = _spec(inst)
+    r = setpart_bound(ctx, spec, opt, 60.0, gap=0.0)
+    assert r.bound <= opt * (1 + 1e-9) + 1e-9
+    assert r.bound >= opt * (1 - 1e-3)
+
+
+def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
+    """Cut the reference route at its charges: each piece is in the pool, and the pool's costs of
+    the pieces sum to at most the route's objective (driving + charging + unloading)."""
+    from etruck_opt.solvers.milp_setpart import segment_pool
+
+    inst = _strip(3)
+    ref = _reference(inst)
+    assert ref.predicted_totals()["charging_sessions"] == 2
+    ctx, spec, _ = _spec(inst)
+    pool = segment_pool(ctx, spec)
+    names = inst.network.nodes
+    bit = {spec.stops[p].node: i for i, p in enumerate(pool.dels)}
+    ch = {int(c): k + 1 for k, c in enumerate(ctx.cn)}
+    pieces, src, S = [], 0, 0
+    for step in ref.routes[0].steps:
+        v = inst.network.index[step.node]
+        if step.kind == "charge":
+            pieces.append((src, ch[v], S))
+            src, S = ch[v], 0
+        elif step.kind == "unload":
+            S |= 1 << bit[v]
+    pieces.append((src, pool.nc + 1, S))
+    assert len(pieces) == 3
+    total = pool.const
+    for a, b, s in pieces:
+        hit = np.flatnonzero((pool.src == a) & (pool.snk == b) & (pool.S == s))
+        assert len(hit) == 1, (a, b, s, names)
+        total += float(pool.cost[hit[0]])
+    assert total <= ref.objective * (1 + 1e-9) + 1e-9
+
+
+def test_not_applicable_gives_no_bound():
+    from etruck_opt.solvers.milp_common import Ctx, Settings
+    from etruck_opt.solvers.milp_sequential import sequential_spec
+    from etruck_opt.solvers.milp_setpart import setpart_bound
+
+    inst = _cluster(5, 7, 210.0)
+    ctx = Ctx(inst, Settings())
+    spec, _ = sequential_spec(ctx, 0)
+    r = setpart_bound(ctx, spec, None, 5.0)
+    assert r.bound is None and r.info["skipped"] == "not applicable"
+    assert not math.isnan(0.0)
+
+
+def test_solve_uses_it_and_stays_optimal():
+    """Nine deliveries: the driver runs the set-partitioning bound first; the plan is the optimum."""
+    from etruck_opt.solvers import solve_instance
+
+    inst = _cluster(0, 9, 230.0)
+    ref = _reference(inst)
+    plan = solve_instance(inst, "milp", time_limit=60, mip_gap=1e-6)
+    assert plan.status == "optimal"
+    assert plan.objective == pytest.approx(ref.objective, rel=1e-5)
+    assert plan.bound <= ref.objective * (1 + 1e-6) + 1e-6
