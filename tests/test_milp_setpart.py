@@ -2,8 +2,6 @@
 of the arc model's optimum on far-charger instances (the references of test_milp_segments: the
 arc model alone, solved to optimality), tight enough to matter, and the integer master over the
 fixed pool proves the optimum."""
-import math
-
 import numpy as np
 import pytest
 
@@ -81,16 +79,25 @@ def test_not_applicable_gives_no_bound():
     spec, _ = sequential_spec(ctx, 0)
     r = setpart_bound(ctx, spec, None, 5.0)
     assert r.bound is None and r.info["skipped"] == "not applicable"
-    assert not math.isnan(0.0)
 
 
-def test_solve_uses_it_and_stays_optimal():
-    """Nine deliveries: the driver runs the set-partitioning bound first; the plan is the optimum."""
-    from etruck_opt.solvers import solve_instance
+def test_solve_uses_it_and_stays_optimal(monkeypatch):
+    """Nine deliveries and ≥ 60 s: the driver runs the set-partitioning bound first; the plan is the
+    optimum."""
+    from etruck_opt.solvers import milp_classes, solve_instance
 
+    calls = []
+    real = milp_classes.setpart_bound
+
+    def spy(*a, **k):
+        calls.append(real(*a, **k))
+        return calls[-1]
+
+    monkeypatch.setattr(milp_classes, "setpart_bound", spy)
     inst = _cluster(0, 9, 230.0)
     ref = _reference(inst)
-    plan = solve_instance(inst, "milp", time_limit=60, mip_gap=1e-6)
+    plan = solve_instance(inst, "milp", time_limit=90, mip_gap=1e-6)
+    assert len(calls) == 1 and calls[0].bound is not None
     assert plan.status == "optimal"
     assert plan.objective == pytest.approx(ref.objective, rel=1e-5)
     assert plan.bound <= ref.objective * (1 + 1e-6) + 1e-6

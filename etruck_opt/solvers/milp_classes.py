@@ -20,6 +20,8 @@ SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route 
 DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
 SETPART_SHARE = 0.3  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
 SETPART_MIN_DELIVERIES = 8  # trucks with more deliveries get it (the smaller are proven fast without)
+SETPART_MIN_S = 60.0  # and only with this much time: at 30 s its share cost 1T20S seeds 1 and 8 their
+# proofs (2.37 and 6.87 % at 30 s, optimal in 17.7 / 25.5 s without it) while no hard seed got within 1 %
 
 
 def _warm(seg: SegmentModel, legs: list[dict], seconds: float) -> bool:
@@ -97,7 +99,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
     info: list = []
     # the set-partitioning bound first: on the instances that need it, it proves in seconds
     sp_bound = None
-    if best_obj < math.inf and len(dels) > SETPART_MIN_DELIVERIES:
+    if best_obj < math.inf and len(dels) > SETPART_MIN_DELIVERIES and time_left >= SETPART_MIN_S:
         def evaluate(order: list[int]) -> float | None:
             nonlocal best_obj, best_arcs, saved
             arcs = list(zip([0] + order, order + [spec.terminal]))
