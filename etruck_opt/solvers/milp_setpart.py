@@ -25,8 +25,14 @@ bounds the best route from below by a relaxation that decouples the segments:
   reduced-cost fixing removes every segment that cannot be in a better route, and the integer
   master over what remains (connectivity cuts added lazily) gives the relaxation's optimum.
 
-Measured on California 1T20S (see `benchmarks/milp_scale.py`) in the docstring of
-`setpart_bound`. Applies to flexible trucks that start away from a charger, end at a node, and
+Measured on California 1T20S (`benchmarks/milp_scale.py --parts 1 --time-limit 90`, where
+`milp_classes` gives it 30 % of the time first): the bounds of the four hard seeds rose from
+40.2 / 37.4 / 39.3 / 39.9 h (charge classes, 30 s) to 49.0 / 41.2 / 43.2 / 44.3 h; gaps 4.5 /
+4.4 / 18.2 / 7.8 %, so not yet the 1 % asked. Seed 0: 1.0 M segments from 2.6 M DP states in
+3 s, LP 49.03 h after 17 rounds (276 cuts) in 8 s, the integer master over the 15.6 k fixed
+segments 49.48 h after 57 s more. What it lacks: the LP mixes segments (a branch-and-price
+would branch on it), and the integer master without the dense cuts is slow to lift.
+Applies to flexible trucks that start away from a charger, end at a node, and
 have at most MAX_DELIVERIES deliveries; others get None.
 """
 from __future__ import annotations
