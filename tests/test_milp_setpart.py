@@ -101,3 +101,15 @@ def test_solve_uses_it_and_stays_optimal(monkeypatch):
     assert plan.status == "optimal"
     assert plan.objective == pytest.approx(ref.objective, rel=1e-5)
     assert plan.bound <= ref.objective * (1 + 1e-6) + 1e-6
+
+
+def test_state_cap_gives_no_bound(monkeypatch):
+    """Past MAX_STATES DP states (all sources) the pool is not built and no bound is claimed."""
+    from etruck_opt.solvers import milp_setpart
+    from etruck_opt.solvers.milp_setpart import setpart_bound
+
+    inst = _cluster(5, 7, 210.0)
+    ctx, spec, _ = _spec(inst)
+    monkeypatch.setattr(milp_setpart, "MAX_STATES", 50)
+    r = setpart_bound(ctx, spec, None, 5.0)
+    assert r.bound is None and r.info["skipped"] == "pool too large"

@@ -47,7 +47,8 @@ import numpy as np
 from .milp_common import Ctx, TruckSpec
 
 MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
-MAX_STATES = 6_000_000  # per source: beyond this the pool is not built (None)
+MAX_STATES = 4_000_000  # DP states over all sources: beyond this the pool is not built (None);
+# 1T20S: 2.0–2.7 M on seeds 0, 2, 3, 5; seed 9 has 29.8 M (108 s), so it gets no bound from here
 CHUNK = 8  # bits per lookup table in the pricing
 SRC_PER_ROUND = 30  # subset-row cuts added per round
 ARTIFICIAL = 1e4
@@ -83,7 +84,7 @@ def applicable(spec: TruckSpec, ctx: Ctx) -> bool:
 
 
 def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.ndarray, t0: np.ndarray,
-        mask: np.ndarray, budget: float):
+        mask: np.ndarray, budget: float, room: int, t_end: float):
     """States (S, last, least time, least α-energy, least nominal energy, requirement bound before
     `last`) of paths from
     one source through the deliveries S ending at `last`, each with some ordering that meets every
@@ -119,7 +120,7 @@ def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.nd
         S, L = key[first] // 64, (key[first] % 64).astype(int)
         cT, cE, cN, rq = (np.minimum.reduceat(a, first) for a in (nT, nE, nN, nR))
         total += len(S)
-        if total > MAX_STATES:
+        if total > room or time.perf_counter() > t_end:
             return None
         out.append((S, L, cT, cE, cN, rq))
     return [np.concatenate(a) for a in zip(*out)]
@@ -149,9 +150,9 @@ class _Curves:
         return best
 
 
-def segment_pool(ctx: Ctx, spec: TruckSpec) -> Pool | None:
+def segment_pool(ctx: Ctx, spec: TruckSpec, t_end: float = math.inf) -> Pool | None:
     """Every segment of the relaxation (see the module docstring), the least cost per (source,
-    deliveries, sink). None when a source has more than MAX_STATES states."""
+    deliveries, sink). None beyond MAX_STATES states in all or past `t_end`."""
     stops = spec.stops
     dels = [p for p, s in enumerate(stops) if s.kind == "delivery"]
     dn = np.array([stops[p].node for p in dels])
@@ -182,7 +183,7 @@ def segment_pool(ctx: Ctx, spec: TruckSpec) -> Pool | None:
 
     for i, u in enumerate(srcs):
         budget = (spec.b0 if i == 0 else spec.cap) - spec.bmin
-        st = _dp(Ed, Edn, Td, Eh[u, dn], En[u, dn], Tt[u, dn], mask, budget)
+        st = _dp(Ed, Edn, Td, Eh[u, dn], En[u, dn], Tt[u, dn], mask, budget, MAX_STATES - n_states, t_end)
         if st is None:
             return None
         S, L, cT, cE, cN, rq = st
@@ -595,7 +596,7 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
     info: dict = {}
     if not applicable(spec, ctx):
         return Result(None, info={"skipped": "not applicable"})
-    pool = segment_pool(ctx, spec)
+    pool = segment_pool(ctx, spec, t_end)
     info["pool_s"] = time.perf_counter() - t0
     if pool is None:
         return Result(None, info={"skipped": "pool too large", **info})
