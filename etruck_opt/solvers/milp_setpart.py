@@ -295,7 +295,6 @@ class Master:
         self.cols: list[tuple[int, int, int]] = []  # the LP's columns: (src, snk, S)
         self.col_cost: list[float] = []
         self.in_lp = np.zeros(len(pool), dtype=bool)
-        self.lp: float | None = None
         self.duals: np.ndarray | None = None
 
     # ------------------------------------------------------------------ columns
@@ -352,9 +351,8 @@ class Master:
             red_new = np.where(self.in_lp, np.inf, red)
             neg = int((red_new < -1e-7).sum())
             if not neg:
-                self.lp = float(self.h.getInfo().objective_function_value)
                 self.duals = y
-                return self.lp, red
+                return float(self.h.getInfo().objective_function_value), red
             if time.perf_counter() >= t_end:
                 return None, None
             k = min(batch, neg)
@@ -463,15 +461,15 @@ class Master:
                           shape=(self.nbase + len(cuts), len(S)))
 
     # ------------------------------------------------------------------ integer master
-    def integer(self, t_end: float, cutoff: float | None, pool: Pool | None = None) -> dict:
-        """The integer master over `pool` (default: the fixed pool): the base rows and the cuts that
+    def integer(self, t_end: float, cutoff: float | None) -> dict:
+        """The integer master over the fixed pool: the base rows and the cuts that
         bind at the last LP (all of them are dense: 165 nonzeros per column on 1T20S seed 0, and
         HiGHS stalls on them; leaving some out keeps it a relaxation), connectivity cuts added
         lazily. Returns
         {'status': optimal | bound | none, 'value', 'bound', 'segments'} in master units."""
         import highspy
 
-        p = self.pool if pool is None else pool
+        p = self.pool
         h = _highs()
         h.setOptionValue("mip_rel_gap", 1e-6)
         h.setOptionValue("presolve", "off")  # its probing stalls on these wide columns (56k: > 36 s)
