@@ -4,7 +4,9 @@ class of routes — exactly m charges for m = k_min … m_inc (the incumbent's),
 m_inc + 1 (the tail, split into exactly m and at least m + 1 while its relaxed extra charges
 undercut the incumbent) — each with the incumbent as cutoff; a better route is re-solved in the
 arc model with its order fixed, so the plan is always the arc model's. The bound is the least of
-the classes' bounds."""
+the classes' bounds. With at least SETPART_MIN_S seconds, trucks with more than
+SETPART_MIN_DELIVERIES deliveries first get the set-partitioning bound of `milp_setpart`
+(SETPART_SHARE of the time); its bound floors the classes'."""
 from __future__ import annotations
 
 import math
@@ -97,7 +99,8 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         best_obj, legs, best_arcs, m_inc, saved = math.inf, [], None, k_min, None
     dels = sorted(p for p, s in enumerate(spec.stops) if s.kind == "delivery")
     info: list = []
-    # the set-partitioning bound first: on the instances that need it, it proves in seconds
+    # the set-partitioning bound first (given SETPART_MIN_S): the strongest bound on the hard 1T20S
+    # seeds (milp_setpart: 1T20S seed 0 49.0 h against the classes' 40.2 h), returning if it proves the gap
     sp_bound = None
     if best_obj < math.inf and len(dels) > SETPART_MIN_DELIVERIES and time_left >= SETPART_MIN_S:
         def evaluate(order: list[int]) -> float | None:
