@@ -31,6 +31,17 @@ def _val(x: Any) -> float:
     return float(v) if v is not None else 0.0
 
 
+def quiet_highs():
+    """A highspy.Highs with its output off (it prints a banner on stdout when constructed)."""
+    import highspy
+    from pyomo.common.tee import capture_output
+
+    with capture_output(capture_fd=True):
+        h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    return h
+
+
 def separate_dfj(spec, y_val: dict[tuple[int, int], float], tol: float = 1e-4) -> list[frozenset]:
     """Delivery sets S whose subtour constraint the arc values y_val violate (by > tol)."""
     import networkx as nx
@@ -143,11 +154,7 @@ def min_tour_energy(spec, time_cap: float = 2.0, stops: int = 0) -> float:
     if not arcs or any(e < 0 for _, _, e, _ in arcs):
         return 0.0  # gains: the chain argument below would need their clipping at capacity
     n = len(spec.stops) - 1  # the terminal merged into the start
-    from pyomo.common.tee import capture_output
-
-    with capture_output(capture_fd=True):  # HiGHS prints a banner on stdout when constructed
-        h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
+    h = quiet_highs()
     h.setOptionValue("threads", 1)
     na = len(arcs)
     idx = np.arange(na, dtype=np.int32)

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .milp_common import Ctx, TruckSpec
+from .milp_cuts import quiet_highs
 
 MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
 MAX_STATES = 4_000_000  # DP states over all sources: beyond this the pool is not built (None);
@@ -267,16 +268,6 @@ def _coef_base(n: int, nc: int, src: int, snk: int, S: int) -> tuple[list[int], 
     return rows, vals
 
 
-def _highs():
-    import highspy
-    from pyomo.common.tee import capture_output
-
-    with capture_output(capture_fd=True):  # HiGHS prints a banner on stdout when constructed
-        h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
-    return h
-
-
 class Master:
     """The set-partitioning master over a pool: LP by column generation with cuts, reduced-cost
     fixing, and the integer master."""
@@ -286,7 +277,7 @@ class Master:
         self.n, self.nc = len(pool.dels), pool.nc
         self.nbase = self.n + 2 + self.nc
         self.cuts: list = []
-        self.h = h = _highs()
+        self.h = h = quiet_highs()
         rhs = np.r_[np.ones(self.n + 2), np.zeros(self.nc)]
         for r in range(self.nbase):
             h.addRow(float(rhs[r]), float(rhs[r]), 0, np.array([], dtype=np.int32), np.array([]))
@@ -470,7 +461,7 @@ class Master:
         import highspy
 
         p = self.pool
-        h = _highs()
+        h = quiet_highs()
         h.setOptionValue("mip_rel_gap", 1e-6)
         h.setOptionValue("presolve", "off")  # its probing stalls on these wide columns (56k: > 36 s)
         rhs = np.r_[np.ones(self.n + 2), np.zeros(self.nc)]
