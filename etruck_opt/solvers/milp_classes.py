@@ -21,6 +21,7 @@ MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this ma
 SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
 DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
 SETPART_SHARE = 0.3  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
+CHAIN_S = 5.0  # seconds at most for the arc model held to one chain of the set-partitioning bound
 SETPART_MIN_DELIVERIES = 8  # trucks with more deliveries get it (the smaller are proven fast without)
 SETPART_MIN_S = 60.0  # and only with this much time: at 30 s its share cost 1T20S seeds 1 and 8 their
 # proofs (2.37 and 6.87 % at 30 s, optimal in 17.7 / 25.5 s without it) while no hard seed got within 1 %
@@ -116,7 +117,23 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
                 _restore(saved)
             return None
 
-        spr = setpart_bound(ctx, spec, best_obj, SETPART_SHARE * time_left, settings.mip_gap, evaluate)
+        def structure(allowed: dict[int, set]) -> tuple[float | None, float | None]:
+            """The arc model held to a chain's arcs: its bound, and its route's objective if better."""
+            nonlocal best_obj, best_arcs, saved
+            cutoff = best_obj
+            r2 = arc.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()),
+                                      max(0.5, min(CHAIN_S, t_end - time.perf_counter())), cutoff=cutoff + 1e-6)
+            if r2["objective"] is not None and r2["objective"] < best_obj - 1e-9:
+                best_obj, saved = r2["objective"], _values(arc)
+                best_arcs = [(leg["p"], leg["q"]) for leg in arc.extract()[0]["legs"]]
+                return r2["bound"], best_obj
+            if saved is not None:
+                _restore(saved)
+            if r2["status"] == "infeasible":
+                return cutoff, None
+            return r2["bound"], None
+
+        spr = setpart_bound(ctx, spec, best_obj, SETPART_SHARE * time_left, settings.mip_gap, evaluate, structure)
         sp_bound = spr.bound
         info.append(("setpart", spr.info))
         if sp_bound is not None and best_obj - sp_bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9:

@@ -975,19 +975,28 @@ class Model(_Builder):
         """The model with each flexible truck held to one visiting order (`hints`: truck → arcs,
         else the nearest-neighbour order): its other arcs are switched off for this solve only.
         The result is a feasible route of the full model (the bound is only the restricted one's)."""
+        keep = {}
+        for tv in self.tv:
+            if tv.spec.flexible:
+                hint = (hints or {}).get(tv.spec.index)
+                keep[tv.spec.index] = set(hint) if hint else set(heuristic_order_arcs(self.ctx, tv.spec))
+        return self.solve_restricted(lambda i, p, q, o: i not in keep or (p, q) in keep[i], time_limit)
+
+    def solve_restricted(self, allow, time_limit: float, cutoff: float | None = None) -> dict:
+        """The model with only the arc options `allow(truck index, p, q, option)` of its flexible
+        trucks, for this solve only (an arc that is a truck's only option stays): a feasible route
+        of the full model when one is found, and the bound of the restricted model."""
         off = []
         for tv in self.tv:
             if not tv.spec.flexible:
                 continue
-            hint = (hints or {}).get(tv.spec.index)
-            keep = set(hint) if hint else set(heuristic_order_arcs(self.ctx, tv.spec))
             for p, xs in tv.x.items():
-                for q, _, _, x in xs:
-                    if (p, q) not in keep and not isinstance(x, float) and x.ub != 0:
+                for q, _, o, x in xs:
+                    if not allow(tv.spec.index, p, q, o) and not isinstance(x, float) and x.ub != 0:
                         off.append(x)
                         x.setub(0)
         try:
-            return self._run(time_limit, warm=False)
+            return self._run(time_limit, warm=False, cutoff=cutoff)
         finally:
             for x in off:
                 x.setub(1)

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import milp_chains
 from .milp_common import Ctx, TruckSpec
 from .milp_cuts import quiet_highs
 
@@ -53,7 +54,9 @@ MAX_STATES = 4_000_000  # DP states over all sources: beyond this the pool is no
 CHUNK = 8  # bits per lookup table in the pricing
 SRC_PER_ROUND = 30  # subset-row cuts added per round
 ARTIFICIAL = 1e4
-MAX_INTEGER_POOL = 20_000  # segments: a larger integer master is not attempted
+ROOM0 = 0.01  # the chains' first room over the LP, as a share of the incumbent
+MAX_LABEL_DELIVERIES = 12  # segments ordered exactly (Pareto labels) up to this many deliveries
+MAX_EVAL = 30  # chains solved exactly (or tried as routes) per bound
 
 
 @dataclass
@@ -69,10 +72,15 @@ class Pool:
     nc: int
     const: float  # unloading hours and the start time: in every route
     states: int = 0
+    # each on its own a lower bound over the segment's orderings: driving hours, nominal energy
+    # used, α-requirement on leaving the source (for the coupled bound of `milp_chains`)
+    t: np.ndarray | None = None
+    en: np.ndarray | None = None
+    rq: np.ndarray | None = None
 
     def take(self, ix: np.ndarray) -> "Pool":
         return Pool(self.src[ix], self.snk[ix], self.S[ix], self.cost[ix], self.dels, self.nc, self.const,
-                    self.states)
+                    self.states, self.t[ix], self.en[ix], self.rq[ix])
 
     def __len__(self) -> int:
         return len(self.S)
@@ -198,24 +206,26 @@ def segment_pool(ctx: Ctx, spec: TruckSpec, t_end: float = math.inf) -> Pool | N
                 req = np.maximum(np.maximum(rq, cE + (mlast if to_end else mask)[L]), E + need)
                 ok = (req <= budget) & np.isfinite(E) & np.isfinite(Tt[dn[L], v])
                 if ok.any():
-                    c = cT[ok] + Tt[dn[L[ok]], v] + g_of(i, kk, EN[ok], req[ok])
+                    tt = cT[ok] + Tt[dn[L[ok]], v]
+                    c = tt + g_of(i, kk, EN[ok], req[ok])
                     s_ = S[ok]
                     o = np.lexsort((c, s_))
                     s_, c = s_[o], c[o]
-                    f = np.r_[True, s_[1:] != s_[:-1]]
-                    blocks.append((np.full(f.sum(), i), np.full(f.sum(), kk + 1), s_[f], c[f]))
+                    f = np.flatnonzero(np.r_[True, s_[1:] != s_[:-1]])
+                    lows = [np.minimum.reduceat(a[o], f) for a in (tt, EN[ok], req[ok])]
+                    blocks.append((np.full(len(f), i), np.full(len(f), kk + 1), s_[f], c[f], *lows))
             e_uv = float(Eh[u, v])
             if v != u and not (i == 0 and to_end) and np.isfinite(e_uv) and np.isfinite(Tt[u, v]) and \
                     e_uv + need <= budget:  # straight from source to sink (a double charge)
                 E1, r1 = np.array([float(En[u, v])]), np.array([e_uv + need])
                 blocks.append((np.array([i]), np.array([kk + 1]), np.zeros(1, dtype=np.int64),
-                               Tt[u, v] + g_of(i, kk, E1, r1)))
+                               Tt[u, v] + g_of(i, kk, E1, r1), np.array([float(Tt[u, v])]), E1, r1))
     if not blocks:
         return None
-    src, snk, S, cost = (np.concatenate(a) for a in zip(*blocks))
+    src, snk, S, cost, t, en, rq = (np.concatenate(a) for a in zip(*blocks))
     const = spec.t0 + sum(stops[p].unload for p in dels)
     return Pool(src.astype(np.int64), snk.astype(np.int64), S.astype(np.int64), cost.astype(float), dels, nc,
-                const, n_states)
+                const, n_states, t.astype(float), en.astype(float), rq.astype(float))
 
 
 # ---------------------------------------------------------------------------------- cuts
@@ -426,97 +436,6 @@ class Master:
             nz = np.flatnonzero(v)
             self.h.addRow(cut.lo, cut.up, len(nz), (off + nz).astype(np.int32), v[nz])
 
-    def _matrix(self, src: np.ndarray, snk: np.ndarray, S: np.ndarray, cuts: list | None = None):
-        """The master's rows (base, then `cuts`: default all) for the columns (src, snk, S), as a
-        sparse matrix."""
-        cuts = self.cuts if cuts is None else cuts
-        from scipy.sparse import coo_matrix
-
-        n, nc, k = self.n, self.nc, np.arange(len(S))
-        rows, cols, vals = [], [], []
-        for i in range(n):
-            on = np.flatnonzero((S >> i) & 1)
-            rows.append(np.full(len(on), i)), cols.append(on), vals.append(np.ones(len(on)))
-        for r, sel, v in ((n, src == 0, 1.0), (n + 1, snk == nc + 1, 1.0)):
-            rows.append(np.full(sel.sum(), r)), cols.append(k[sel]), vals.append(np.full(sel.sum(), v))
-        moved = src != snk
-        sel = moved & (snk >= 1) & (snk <= nc)
-        rows.append(n + 1 + snk[sel]), cols.append(k[sel]), vals.append(np.ones(sel.sum()))
-        sel = moved & (src >= 1)
-        rows.append(n + 1 + src[sel]), cols.append(k[sel]), vals.append(-np.ones(sel.sum()))
-        for r, cut in enumerate(cuts):
-            v = cut.coef(src, snk, S)
-            on = np.flatnonzero(v)
-            rows.append(np.full(len(on), self.nbase + r)), cols.append(on), vals.append(v[on])
-        return coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(self.nbase + len(cuts), len(S)))
-
-    # ------------------------------------------------------------------ integer master
-    def integer(self, t_end: float, cutoff: float | None) -> dict:
-        """The integer master over the fixed pool: the base rows and the cuts that
-        bind at the last LP (all of them are dense: 165 nonzeros per column on 1T20S seed 0, and
-        HiGHS stalls on them; leaving some out keeps it a relaxation), connectivity cuts added
-        lazily. Returns
-        {'status': optimal | bound | none, 'value', 'bound', 'segments'} in master units."""
-        import highspy
-
-        p = self.pool
-        h = quiet_highs()
-        h.setOptionValue("mip_rel_gap", 1e-6)
-        h.setOptionValue("presolve", "off")  # its probing stalls on these wide columns (56k: > 36 s)
-        rhs = np.r_[np.ones(self.n + 2), np.zeros(self.nc)]
-        active = [c for r, c in enumerate(self.cuts)
-                  if self.duals is not None and abs(self.duals[self.nbase + r]) > 1e-9]
-        lo = np.r_[rhs, [c.lo for c in active]]
-        up = np.r_[rhs, [c.up for c in active]]
-        h.addRows(len(lo), lo, up, 0, np.zeros(len(lo), dtype=np.int32), np.array([], dtype=np.int32),
-                  np.array([]))
-        A = self._matrix(p.src, p.snk, p.S, cuts=active).tocsc()
-        h.addCols(len(p), p.cost, np.zeros(len(p)), np.ones(len(p)), A.nnz, A.indptr[:-1].astype(np.int32),
-                  A.indices.astype(np.int32), A.data.astype(float))
-        nk = len(p)
-        h.changeColsIntegrality(nk, np.arange(nk, dtype=np.int32), np.array([highspy.HighsVarType.kInteger] * nk))
-        if cutoff is not None:
-            h.setOptionValue("objective_bound", float(cutoff))
-        best_bound = -math.inf
-        while True:
-            left = t_end - time.perf_counter()
-            if left <= 0.05:
-                return {"status": "bound", "bound": best_bound, "value": None, "segments": []}
-            h.setOptionValue("time_limit", float(left))
-            h.run()
-            st, info = h.getModelStatus(), h.getInfo()
-            if st == highspy.HighsModelStatus.kInfeasible:  # nothing below the cutoff
-                return {"status": "none", "bound": math.inf, "value": None, "segments": []}
-            if st != highspy.HighsModelStatus.kOptimal:
-                bd = float(info.mip_dual_bound)
-                return {"status": "bound", "bound": max(best_bound, bd) if np.isfinite(bd) else best_bound,
-                        "value": None, "segments": []}
-            best_bound = max(best_bound, float(info.mip_dual_bound))
-            x = np.asarray(h.getSolution().col_value)
-            used = [(int(p.src[k]), int(p.snk[k]), int(p.S[k])) for k in np.flatnonzero(x > 0.5)]
-            reach, grew = {0}, True
-            while grew:
-                grew = False
-                for a, b, _ in used:
-                    if a in reach and b not in reach:
-                        reach.add(b)
-                        grew = True
-            bad = [u for u in used if u[0] not in reach]
-            if not bad:
-                return {"status": "optimal", "bound": float(info.objective_function_value),
-                        "value": float(info.objective_function_value), "segments": used}
-            Z = 0
-            for a, b, _ in bad:
-                Z |= 1 << a
-                if b <= self.nc:
-                    Z |= 1 << b
-            served = [i for _, _, S in bad for i in range(self.n) if (S >> i) & 1]
-            cut = _Conn(Z, served[0] if served else 0, self.nc)
-            v = cut.coef(p.src, p.snk, p.S)
-            nz = np.flatnonzero(v)
-            h.addRow(cut.lo, cut.up, len(nz), nz.astype(np.int32), v[nz])
-
 
 def _order(ctx: Ctx, spec: TruckSpec, pool: Pool, segments: list[tuple[int, int, int]]) -> list[int]:
     """Delivery stop indices in visiting order for a master solution: the segments chained from
@@ -576,7 +495,7 @@ class Result:
 
 
 def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, gap: float = 0.01,
-                  evaluate=None) -> Result:
+                  evaluate=None, structure=None) -> Result:
     """A lower bound on the best route of `spec` (module docstring). With an incumbent `ub` the
     pool is fixed by reduced costs and the integer master is solved; it stops once the bound is
     within `gap` of `ub`. The bound is never above `ub` (HiGHS prunes at it)."""
@@ -622,33 +541,159 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
     if done() or red is None or ub is None or time.perf_counter() >= t_end:
         return _cap(res, ub)
 
-    def consider(r: dict) -> None:  # a master route: its real cost, and a tighter fixing
-        nonlocal ub
-        if r["status"] != "optimal" or evaluate is None:
-            return
-        order = _order(ctx, spec, M.pool, r["segments"])
-        val = evaluate(order)
-        if val is not None and (ub is None or val < ub - 1e-9):
-            ub = val
-            res.order, res.value = order, val
-
-    # a small fixed pool: the integer master for the bound (and its route)
+    # the fixed pool's chains (`milp_chains`): the relaxation's optimum within a room over the LP
+    # that doubles up to the incumbent's, then every chain below the target with its coupled bound;
+    # the chains that undercut the target, least bound first, are solved exactly (`structure`: the
+    # arc model held to the chain) or tried as routes (`evaluate`)
     red = M.fix(red, ub - last_lp)
     info["pool_fixed"] = len(M.pool)
-    if len(M.pool) > MAX_INTEGER_POOL:
-        info["integer"] = "skipped: pool too large"
-        return _cap(res, ub)
-    r = M.integer(t_end, ub - const + 1e-6)
-    info.update(integer=r["status"], integer_s=time.perf_counter() - t0)
-    if r["status"] == "none":
-        lb = ub
-    elif r["status"] == "optimal":
-        lb = max(lb, r["value"] + const)
-        consider(r)
-    elif np.isfinite(r["bound"]):
-        lb = max(lb, r["bound"] + const)
+    curves = _Curves(ctx, spec)
+    exact: dict[tuple[int, ...], float] = {}  # chains solved: their bounds
+    labels: dict[tuple[int, int, int], tuple | None] = {}  # segments' Pareto orderings
+    room = min(ub - last_lp, ROOM0 * abs(ub))
+    while not done() and time.perf_counter() < t_end:
+        full_room = ub - last_lp
+        room = min(room, full_room)
+        ch = milp_chains.build(M.pool, red, room, t_end)
+        if ch is None:
+            info["chains"] = f"too many states within {room:.3g} h"
+            break
+        info.update(chain_room=room, chain_states=len(ch.keys))
+        reach = last_lp + room  # every chain of relaxed cost up to here is in ch
+        if ch.best + const > reach + 1e-9:  # no chain within the room: the room is a bound
+            lb = max(lb, min(reach, ub))
+            room *= 2
+            continue
+        lb = max(lb, ch.best + const)
+        info["relaxed_opt"] = ch.best + const
+        while not done() and time.perf_counter() < t_end:
+            target = min(ub * (1 - gap), reach)
+            cs = milp_chains.below(M.pool, red, room, ch, target - const, t_end)
+            if cs is None:
+                info["chains"] = "too many below the target"
+                break
+            lbs = [max(c + const, milp_chains.coupled(M.pool, ks, curves, spec.b0) + const,
+                       exact.get(tuple(ks), -math.inf)) for c, ks in cs]
+            info.update(chains_below=len(cs))
+            todo = [i for i in np.argsort(lbs) if lbs[i] < target and tuple(cs[i][1]) not in exact]
+            if not todo or len(exact) >= MAX_EVAL:
+                lb = max(lb, min([target] + lbs))
+                break
+            ks = cs[todo[0]][1]
+            segs = [(int(M.pool.src[k]), int(M.pool.snk[k]), int(M.pool.S[k])) for k in ks]
+            labs = [labels.setdefault(sg, segment_labels(ctx, spec, M.pool, sg)) for sg in segs]
+            b, val = None, None
+            if all(lab is not None for lab in labs):  # the chain solved exactly over its orderings
+                if any(not len(lab[1]) for lab in labs):
+                    b = ub
+                else:
+                    r = milp_chains.exact([lab[0] for lab in labs], [sg[1] - 1 for sg in segs[:-1]], curves,
+                                          spec.b0, ub - const, t_end)
+                    if r is None:
+                        break
+                    b = r[0] + const
+                    if r[1] is not None and evaluate is not None:
+                        val = evaluate([p for lab, i in zip(labs, r[1]) for p in lab[1][i]])
+            elif structure is not None:
+                b, val = structure(_allowed(spec, M.pool, segs))
+            elif evaluate is not None:
+                val = evaluate(_order(ctx, spec, M.pool, segs))
+            exact[tuple(ks)] = b if b is not None else -math.inf
+            if val is not None and val < ub - 1e-9:
+                ub = val
+                res.value = val
+        if info.get("chains") or len(exact) >= MAX_EVAL or reach >= ub * (1 - gap) - 1e-9:
+            break
+        room *= 2  # chains beyond the room may still undercut the target
+    info.update(evaluated=len(exact), chains_s=time.perf_counter() - t0)
     res.bound = lb
     return _cap(res, ub)
+
+
+def segment_labels(ctx: Ctx, spec: TruckSpec, pool: Pool, seg: tuple[int, int, int]
+                   ) -> tuple[np.ndarray, list[tuple[int, ...]]] | None:
+    """The Pareto-optimal orderings of one segment (src, snk, S): rows (driving hours, nominal
+    energy, α-requirement on leaving the source, the masks and the end's reserve included, as in
+    `segment_pool` but of one ordering each) and the orderings (delivery stop indices). None when
+    it has more than MAX_LABEL_DELIVERIES deliveries."""
+    a, b, S = seg
+    stops, nc = spec.stops, pool.nc
+    members = [pool.dels[i] for i in range(len(pool.dels)) if (S >> i) & 1]
+    if len(members) > MAX_LABEL_DELIVERIES:
+        return None
+    u = stops[0].node if a == 0 else int(ctx.cn[a - 1])
+    to_end = b == nc + 1
+    v = stops[spec.terminal].node if to_end else int(ctx.cn[b - 1])
+    budget = (spec.b0 if a == 0 else spec.cap) - spec.bmin
+    need = stops[spec.terminal].mask_lb if to_end else 0.0
+    Eh, En, Tt = ctx.ehat, ctx.e, ctx.tau
+    if not members:
+        return np.array([[Tt[u, v], En[u, v], Eh[u, v] + need]]), [()]
+    dn = [stops[p].node for p in members]
+    mask = [stops[p].mask_lb for p in members]
+    mend = [stops[p].mask_lb if stops[p].mask_lb_last is None else stops[p].mask_lb_last for p in members]
+    m, full = len(members), (1 << len(members)) - 1
+    level: dict[tuple[int, int], list] = {}
+    for k, d in enumerate(dn):  # label: (time, α-energy, nominal energy, requirement so far, order)
+        if Eh[u, d] <= budget and np.isfinite(Tt[u, d]):
+            level[(1 << k, k)] = [(float(Tt[u, d]), float(Eh[u, d]), float(En[u, d]), -math.inf, (k,))]
+    final = []
+    while level:
+        nxt: dict[tuple[int, int], list] = {}
+        for (Sm, last), labs in level.items():
+            for t, cE, cN, rq, order in labs:
+                if Sm == full:
+                    E = cE + Eh[dn[last], v]
+                    req = max(rq, cE + (mend if to_end else mask)[last], E + need)
+                    if req <= budget and np.isfinite(E) and np.isfinite(Tt[dn[last], v]):
+                        final.append((t + float(Tt[dn[last], v]), cN + float(En[dn[last], v]), req, order))
+                    continue
+                rq2 = max(rq, cE + mask[last])
+                if rq2 > budget:
+                    continue
+                for j in range(m):
+                    e2 = cE + Eh[dn[last], dn[j]]
+                    if (Sm >> j) & 1 or e2 > budget:
+                        continue
+                    nxt.setdefault((Sm | 1 << j, j), []).append(
+                        (t + float(Tt[dn[last], dn[j]]), float(e2), cN + float(En[dn[last], dn[j]]), rq2, order + (j,)))
+        level = {key: _pareto(labs, 4) for key, labs in nxt.items()}
+    final = _pareto(final, 3)
+    if not final:
+        return np.zeros((0, 3)), []
+    return np.array([f[:3] for f in final]), [tuple(members[k] for k in f[3]) for f in final]
+
+
+def _pareto(labs: list, dims: int) -> list:
+    """The labels not dominated in their first `dims` entries (all ≤, one <; ties keep the first)."""
+    labs = sorted(labs, key=lambda x: x[:dims])
+    out: list = []
+    for x in labs:
+        if not any(all(y[d] <= x[d] for d in range(dims)) for y in out):
+            out.append(x)
+    return out
+
+
+def _allowed(spec: TruckSpec, pool: Pool, segs: list[tuple[int, int, int]]) -> dict[int, set]:
+    """The arc options (stop p → {(stop q, chargers)}) of the routes that follow the chain `segs`:
+    each segment's deliveries in any order, joined through the chargers between them."""
+    out: dict[int, set] = {}
+    prev, pending = [0], ()
+
+    def link(A: list[int], B: list[int], chs: tuple) -> None:
+        for p in A:
+            out.setdefault(p, set()).update((q, chs) for q in B if q != p)
+
+    for a, b, S in segs:
+        members = [pool.dels[i] for i in range(len(pool.dels)) if (S >> i) & 1]
+        if members:
+            link(prev, members, pending)
+            link(members, members, ())
+            prev, pending = members, ()
+        if b <= pool.nc:
+            pending = pending + (b - 1,)
+    link(prev, [spec.terminal], pending)
+    return out
 
 
 def _cap(res: Result, ub: float | None) -> Result:
