@@ -201,7 +201,7 @@ def charge(E: np.ndarray, rq: np.ndarray, chargers: list[int], curves, b0: float
         anchors.append(np.array(a))
     prev_L, prev_V = np.array([b0]), np.array([0.0])
     for j in range(1, J):
-        c = np.unique(np.concatenate([anchors[i] + cum[j] - cum[i] for i in range(J)]))
+        c = np.unique(np.concatenate([anchors[i] + cum[i] - cum[j] for i in range(J)]))
         L = c[(c >= lo[j] - 1e-9) & (c <= cap + 1e-9)]
         if not len(L):
             return math.inf

@@ -20,10 +20,10 @@ from .milp_setpart import setpart_bound
 MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this many charges
 SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
 DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
-SETPART_SHARE = 0.3  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
+SETPART_SHARE = 0.8  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
 CHAIN_S = 5.0  # seconds at most for the arc model held to one chain of the set-partitioning bound
 SETPART_MIN_DELIVERIES = 8  # trucks with more deliveries get it (the smaller are proven fast without)
-SETPART_MIN_S = 60.0  # and only with this much time: at 30 s its share cost 1T20S seeds 1 and 8 their
+SETPART_MIN_S = 20.0  # and only with this much time: at 30 s its share cost 1T20S seeds 1 and 8 their
 # proofs (2.37 and 6.87 % at 30 s, optimal in 17.7 / 25.5 s without it) while no hard seed got within 1 %
 
 

@@ -49,7 +49,7 @@ from .milp_common import Ctx, TruckSpec
 from .milp_cuts import quiet_highs
 
 MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
-MAX_STATES = 4_000_000  # DP states over all sources: beyond this the pool is not built (None);
+MAX_STATES = 3_000_000  # DP states over all sources: beyond this the pool is not built (None);
 # 1T20S: 2.0–2.7 M on seeds 0, 2, 3, 5; seed 9 has 29.8 M (108 s), so it gets no bound from here
 CHUNK = 8  # bits per lookup table in the pricing
 SRC_PER_ROUND = 30  # subset-row cuts added per round
@@ -105,6 +105,7 @@ def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.nd
     L, cT, cE, cN = j[ok], t0[ok], e0[ok], en0[ok]
     rq = np.full(len(S), -np.inf)
     out = [(S, L, cT, cE, cN, rq)]
+    dedup = 1.0
     total = len(S)
     while len(S):
         rq_ext = np.maximum(rq, cE + mask[L])  # `last` is followed by another delivery
@@ -112,22 +113,27 @@ def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.nd
         S, L, cT, cE, cN, rq_ext = S[alive], L[alive], cT[alive], cE[alive], cN[alive], rq_ext[alive]
         if not len(S):
             break
-        nS, nL, pL = np.repeat(S, n), np.tile(j, len(S)), np.repeat(L, n)
-        nE = np.repeat(cE, n) + E[pL, nL]
-        keep = (((nS >> nL) & 1) == 0) & (nE <= budget) & np.isfinite(nE)
-        nS = nS[keep] | np.left_shift(1, nL[keep]).astype(np.int64)
-        nL, nE = nL[keep], nE[keep]
-        nT = np.repeat(cT, n)[keep] + T[pL[keep], nL]
-        nN = np.repeat(cN, n)[keep] + En[pL[keep], nL]
-        nR = np.repeat(rq_ext, n)[keep]
-        if not len(nS):
+        parts = []  # the extensions by each next delivery jj: distinct S within each
+        for jj in range(n):
+            e = cE + E[L, jj]
+            sel = np.flatnonzero((((S >> jj) & 1) == 0) & (e <= budget))
+            if len(sel):
+                parts.append((jj, sel, e[sel]))
+        cand = sum(len(sel) for _, sel, _ in parts)
+        if not cand or total + cand * dedup > room:  # the new layer would pass the cap (last layer's dedup)
+            if cand:
+                return None
             break
-        key = nS * 64 + nL
-        o = np.argsort(key, kind="stable")
-        key, nT, nE, nN, nR = key[o], nT[o], nE[o], nN[o], nR[o]
-        first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        S, L = key[first] // 64, (key[first] % 64).astype(int)
-        cT, cE, cN, rq = (np.minimum.reduceat(a, first) for a in (nT, nE, nN, nR))
+        layer = []
+        for jj, sel, e in parts:
+            nS = S[sel] | (1 << jj)
+            o = np.argsort(nS, kind="stable")
+            nS = nS[o]
+            first = np.flatnonzero(np.r_[True, nS[1:] != nS[:-1]])
+            vals = (cT[sel] + T[L[sel], jj], e, cN[sel] + En[L[sel], jj], rq_ext[sel])
+            layer.append((nS[first], np.full(len(first), jj), *(np.minimum.reduceat(v[o], first) for v in vals)))
+        S, L, cT, cE, cN, rq = (np.concatenate(x) for x in zip(*layer))
+        dedup = len(S) / cand  # distinct states per extension
         total += len(S)
         if total > room or time.perf_counter() > t_end:
             return None
@@ -256,7 +262,7 @@ class _SubsetRow:
     up: float = 1.0
 
     def coef(self, src, snk, S):
-        return (np.bitwise_count(S & self.T) >= 2).astype(float)
+        return np.bitwise_count(S & self.T) >= 2
 
 
 def _coef_base(n: int, nc: int, src: int, snk: int, S: int) -> tuple[list[int], list[float]]:
@@ -296,24 +302,19 @@ class Master:
         self.cols: list[tuple[int, int, int]] = []  # the LP's columns: (src, snk, S)
         self.col_cost: list[float] = []
         self.in_lp = np.zeros(len(pool), dtype=bool)
-        self.duals: np.ndarray | None = None
+        self._chunks: list[np.ndarray] | None = None  # the pool's delivery bits, CHUNK at a time
 
     # ------------------------------------------------------------------ columns
-    def _coef(self, src: int, snk: int, S: int) -> tuple[list[int], list[float]]:
-        rows, vals = _coef_base(self.n, self.nc, src, snk, S)
-        a1, b1, s1 = np.array([src]), np.array([snk]), np.array([S], dtype=np.int64)
-        for r, cut in enumerate(self.cuts):
-            v = float(cut.coef(a1, b1, s1)[0])
-            if v:
-                rows.append(self.nbase + r)
-                vals.append(v)
-        return rows, vals
-
     def _add(self, ix: np.ndarray) -> None:
         p = self.pool
-        for k in ix:
+        src, snk, S = p.src[ix], p.snk[ix], p.S[ix]
+        C = np.array([cut.coef(src, snk, S) for cut in self.cuts], dtype=float).reshape(len(self.cuts), len(ix))
+        for j, k in enumerate(ix):
             key = (int(p.src[k]), int(p.snk[k]), int(p.S[k]))
-            rows, vals = self._coef(*key)
+            rows, vals = _coef_base(self.n, self.nc, *key)
+            on = np.flatnonzero(C[:, j])
+            rows += (self.nbase + on).tolist()
+            vals += C[on, j].tolist()
             self.h.addCol(float(p.cost[k]), 0.0, math.inf, len(rows), np.array(rows, dtype=np.int32),
                           np.array(vals))
             self.cols.append(key)
@@ -324,10 +325,12 @@ class Master:
         p, n, nc = self.pool, self.n, self.nc
         red = p.cost.copy()
         bits = (np.arange(1 << CHUNK)[:, None] >> np.arange(CHUNK)) & 1
-        for q in range(0, n, CHUNK):
+        if self._chunks is None or len(self._chunks[0]) != len(p):
+            self._chunks = [((p.S >> q) & ((1 << CHUNK) - 1)).astype(np.intp) for q in range(0, n, CHUNK)]
+        for q, ix in zip(range(0, n, CHUNK), self._chunks):
             pi = np.zeros(CHUNK)
             pi[:min(CHUNK, n - q)] = y[q:min(n, q + CHUNK)]
-            red -= (bits @ pi)[(p.S >> q) & ((1 << CHUNK) - 1)]
+            red -= (bits @ pi)[ix]
         ych = np.r_[0.0, y[n + 2:self.nbase], 0.0]
         red -= np.where(p.src == 0, y[n], 0.0) + np.where(p.snk == nc + 1, y[n + 1], 0.0)
         red -= np.where(p.src == p.snk, 0.0, ych[p.snk] - ych[p.src])
@@ -352,7 +355,6 @@ class Master:
             red_new = np.where(self.in_lp, np.inf, red)
             neg = int((red_new < -1e-7).sum())
             if not neg:
-                self.duals = y
                 return float(self.h.getInfo().objective_function_value), red
             if time.perf_counter() >= t_end:
                 return None, None
@@ -365,6 +367,8 @@ class Master:
         keep = np.flatnonzero((red <= room + 1e-7) | self.in_lp)
         self.pool = self.pool.take(keep)
         self.in_lp = self.in_lp[keep]
+        self._chunks = None
+
         return red[keep]
 
     # ------------------------------------------------------------------ cuts
@@ -432,7 +436,7 @@ class Master:
         off = self.n + 2
         for cut in cuts:
             self.cuts.append(cut)
-            v = cut.coef(a, b, S)
+            v = cut.coef(a, b, S).astype(float)
             nz = np.flatnonzero(v)
             self.h.addRow(cut.lo, cut.up, len(nz), (off + nz).astype(np.int32), v[nz])
 
@@ -520,9 +524,10 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
 
     last_lp = None
     while time.perf_counter() < t_end and not done():
-        lp, red = M.solve_lp(t_end)
-        if lp is None:
+        lp, red_lp = M.solve_lp(t_end)
+        if lp is None:  # out of time: the last fully priced LP stands
             break
+        red = red_lp
         lb, last_lp = max(lb, lp + const), lp + const
         rounds += 1
         if ub is not None:
