@@ -21,10 +21,11 @@ MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this ma
 SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
 DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
 SETPART_SHARE = 0.8  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
+INC_SHARE = 0.1  # share of the time for the incumbent: the hint order re-solved in the arc model
 CHAIN_S = 5.0  # seconds at most for the arc model held to one chain of the set-partitioning bound
 SETPART_MIN_DELIVERIES = 8  # trucks with more deliveries get it (the smaller are proven fast without)
-SETPART_MIN_S = 20.0  # and only with this much time: at 30 s its share cost 1T20S seeds 1 and 8 their
-# proofs (2.37 and 6.87 % at 30 s, optimal in 17.7 / 25.5 s without it) while no hard seed got within 1 %
+SETPART_MIN_S = 20.0  # and only with this much time (1T20S at 30 s: the hard seeds 0, 2, 3, 5 are
+# proven by it in 9–29 s; seeds 1, 8, 9, whose pools are too large, lose about 1 s to it)
 
 
 def _warm(seg: SegmentModel, legs: list[dict], seconds: float) -> bool:
@@ -89,7 +90,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
     the classes' bounds (a class with no route below the cutoff is bounded by it). `arc` holds
     the best route on return (for `extract`)."""
     t_end = time.perf_counter() + time_left
-    r_inc = arc.solve_order(hints, max(0.1, min(0.2 * time_left, t_end - time.perf_counter())))
+    r_inc = arc.solve_order(hints, max(0.1, min(INC_SHARE * time_left, t_end - time.perf_counter())))
     if r_inc["status"] in ("optimal", "feasible"):
         best_obj = r_inc["objective"]
         legs = arc.extract()[0]["legs"]

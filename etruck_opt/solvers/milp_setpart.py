@@ -22,16 +22,21 @@ bounds the best route from below by a relaxation that decouples the segments:
   end, flow conservation at each charger. Its LP is solved by column generation (the pricing is
   a scan of the pool), with connectivity cuts (a set of chargers the chain never enters serves
   nothing; exact by min-cut) and subset-row cuts on triplets of deliveries. Given an incumbent,
-  reduced-cost fixing removes every segment that cannot be in a better route, and the integer
-  master over what remains (connectivity cuts added lazily) gives the relaxation's optimum.
+  reduced-cost fixing removes every segment that cannot be in a better route.
+* **Chains** (`milp_chains`): over the fixed pool, the relaxation's exact optimum by dynamic
+  programming over (deliveries served, place) states; then every chain below the target
+  (incumbent × (1 − gap)), least bound first, is solved exactly over its segments' Pareto
+  orderings (`segment_labels`) with the charge levels coupled again, and its best route is
+  re-solved in the arc model (a new incumbent when better). The bound is the least over the
+  chains below the target (or the target). Segments with more than MAX_LABEL_DELIVERIES
+  deliveries fall back to the arc model held to the chain (`structure`).
 
-Measured on California 1T20S (`benchmarks/milp_scale.py --parts 1 --time-limit 90`, where
-`milp_classes` gives it 30 % of the time first): the bounds of the four hard seeds rose from
-40.2 / 37.4 / 39.3 / 39.9 h (charge classes, 30 s) to 49.0 / 41.2 / 43.2 / 44.3 h; gaps 4.5 /
-4.4 / 18.2 / 7.8 %, so not yet the 1 % asked. Seed 0: 1.0 M segments from 2.6 M DP states in
-3 s, LP 49.03 h after 17 rounds (276 cuts) in 8 s, the integer master over the 15.6 k fixed
-segments 49.48 h after 57 s more. What it lacks: the LP mixes segments (a branch-and-price
-would branch on it), and the integer master without the dense cuts is slow to lift.
+Measured on California 1T20S (`benchmarks/milp_scale.py --parts 1`, 30 s, where `milp_classes`
+runs it first): all ten seeds within 1 %. The four hard seeds (0, 2, 3, 5; 13–27 % gap at 30 s
+without it) are proven in 9–29 s, e.g. seed 0: 1.0 M segments from 2.6 M DP states in 3 s, LP
+49.03 h after 18 rounds in about 10 s more, 59 k chain states, relaxed optimum 50.48 h, one chain
+below the target, solved exactly, its route 51.337 h (the incumbent had 55.06 h), bound 50.82 h.
+Seeds 1, 8 and 9 have more than MAX_STATES states (seed 9: 29.8 M): the DP gives up in about 1 s.
 Applies to flexible trucks that start away from a charger, end at a node, and
 have at most MAX_DELIVERIES deliveries; others get None.
 """
@@ -50,11 +55,12 @@ from .milp_cuts import quiet_highs
 
 MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
 MAX_STATES = 3_000_000  # DP states over all sources: beyond this the pool is not built (None);
-# 1T20S: 2.0–2.7 M on seeds 0, 2, 3, 5; seed 9 has 29.8 M (108 s), so it gets no bound from here
+# 1T20S: 2.0–2.7 M on seeds 0, 2, 3, 5; seeds 1, 8, 9 have far more (9: 29.8 M) and are left to
+# the charge classes
 CHUNK = 8  # bits per lookup table in the pricing
 SRC_PER_ROUND = 30  # subset-row cuts added per round
 ARTIFICIAL = 1e4
-ROOM0 = 0.01  # the chains' first room over the LP, as a share of the incumbent
+ROOM0 = 0.03  # the chains' first room over the LP, as a share of the incumbent
 MAX_LABEL_DELIVERIES = 12  # segments ordered exactly (Pareto labels) up to this many deliveries
 MAX_EVAL = 30  # chains solved exactly (or tried as routes) per bound
 
@@ -285,8 +291,8 @@ def _coef_base(n: int, nc: int, src: int, snk: int, S: int) -> tuple[list[int], 
 
 
 class Master:
-    """The set-partitioning master over a pool: LP by column generation with cuts, reduced-cost
-    fixing, and the integer master."""
+    """The set-partitioning master over a pool: LP by column generation with cuts, and
+    reduced-cost fixing."""
 
     def __init__(self, pool: Pool):
         self.pool = pool
@@ -501,8 +507,11 @@ class Result:
 def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, gap: float = 0.01,
                   evaluate=None, structure=None) -> Result:
     """A lower bound on the best route of `spec` (module docstring). With an incumbent `ub` the
-    pool is fixed by reduced costs and the integer master is solved; it stops once the bound is
-    within `gap` of `ub`. The bound is never above `ub` (HiGHS prunes at it)."""
+    pool is fixed by reduced costs and its chains are searched; it stops once the bound is within
+    `gap` of `ub`. `evaluate(order)` re-solves a visiting order (delivery stops) in the arc model
+    and returns its objective if better than the incumbent; `structure(allowed)` solves the arc
+    model held to a chain's arc options and returns (its bound, its objective if better). The
+    bound is never above the incumbent (the last, if improved: `Result.value`)."""
     t0 = time.perf_counter()
     t_end = t0 + time_cap
     info: dict = {}
@@ -597,8 +606,11 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
                     if r is None:
                         break
                     b = r[0] + const
-                    if r[1] is not None and evaluate is not None:
-                        val = evaluate([p for lab, i in zip(labs, r[1]) for p in lab[1][i]])
+                    orders = None if r[1] is None else [lab[1][i] for lab, i in zip(labs, r[1])]
+                    if orders is not None and structure is not None:  # its route, chargers and all
+                        val = structure(_allowed(spec, M.pool, segs, orders))[1]
+                    elif orders is not None and evaluate is not None:
+                        val = evaluate([p for o in orders for p in o])
             elif structure is not None:
                 b, val = structure(_allowed(spec, M.pool, segs))
             elif evaluate is not None:
@@ -679,22 +691,32 @@ def _pareto(labs: list, dims: int) -> list:
     return out
 
 
-def _allowed(spec: TruckSpec, pool: Pool, segs: list[tuple[int, int, int]]) -> dict[int, set]:
+def _allowed(spec: TruckSpec, pool: Pool, segs: list[tuple[int, int, int]],
+             orders: list[tuple[int, ...]] | None = None) -> dict[int, set]:
     """The arc options (stop p → {(stop q, chargers)}) of the routes that follow the chain `segs`:
-    each segment's deliveries in any order, joined through the chargers between them."""
+    each segment's deliveries in any order (or in `orders`, one per segment), joined through the
+    chargers between them."""
     out: dict[int, set] = {}
     prev, pending = [0], ()
 
-    def link(A: list[int], B: list[int], chs: tuple) -> None:
+    def link(A, B, chs: tuple) -> None:
         for p in A:
             out.setdefault(p, set()).update((q, chs) for q in B if q != p)
 
-    for a, b, S in segs:
-        members = [pool.dels[i] for i in range(len(pool.dels)) if (S >> i) & 1]
+    for j, (a, b, S) in enumerate(segs):
+        members = list(orders[j]) if orders is not None else \
+            [pool.dels[i] for i in range(len(pool.dels)) if (S >> i) & 1]
         if members:
-            link(prev, members, pending)
-            link(members, members, ())
-            prev, pending = members, ()
+            if orders is None:
+                link(prev, members, pending)
+                link(members, members, ())
+                prev = members
+            else:
+                link(prev, members[:1], pending)
+                for x, y in zip(members, members[1:]):
+                    link([x], [y], ())
+                prev = members[-1:]
+            pending = ()
         if b <= pool.nc:
             pending = pending + (b - 1,)
     link(prev, [spec.terminal], pending)
