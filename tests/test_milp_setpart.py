@@ -113,3 +113,33 @@ def test_state_cap_gives_no_bound(monkeypatch):
     monkeypatch.setattr(milp_setpart, "MAX_STATES", 50)
     r = setpart_bound(ctx, spec, None, 5.0)
     assert r.bound is None and r.info["skipped"] == "pool too large"
+
+
+def _structure(ctx, spec):
+    from etruck_opt.solvers.milp_common import Model, Settings
+
+    model = Model(ctx, [spec], [], Settings(mip_gap=1e-6))
+
+    def structure(allowed):
+        r = model.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()), 30.0)
+        return r["bound"], r["objective"]
+
+    return structure
+
+
+@pytest.mark.parametrize("label_cap", [12, 0])
+def test_chains_find_the_optimum_from_a_poor_incumbent(monkeypatch, label_cap):
+    """From an incumbent 20 % above the optimum the chains below the target are solved (over
+    their Pareto orderings, or with label_cap 0 in the arc model held to each chain) and their
+    routes re-solved: the route found is the optimum and the bound proves it (valid, ≤ optimum)."""
+    from etruck_opt.solvers import milp_setpart
+    from etruck_opt.solvers.milp_setpart import setpart_bound
+
+    monkeypatch.setattr(milp_setpart, "MAX_LABEL_DELIVERIES", label_cap)
+    inst = _cluster(0, 9, 230.0)
+    opt = _reference(inst).objective
+    ctx, spec, _ = _spec(inst)
+    r = setpart_bound(ctx, spec, 1.2 * opt, 120.0, gap=1e-6, structure=_structure(ctx, spec))
+    assert r.value == pytest.approx(opt, rel=1e-5)
+    assert opt * (1 - 1e-3) <= r.bound <= opt * (1 + 1e-6) + 1e-6
+    assert r.info["evaluated"] >= 1 and r.info["relaxed_opt"] <= opt * (1 + 1e-9)
