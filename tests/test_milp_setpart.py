@@ -143,3 +143,17 @@ def test_chains_find_the_optimum_from_a_poor_incumbent(monkeypatch, label_cap):
     assert r.value == pytest.approx(opt, rel=1e-5)
     assert opt * (1 - 1e-3) <= r.bound <= opt * (1 + 1e-6) + 1e-6
     assert r.info["evaluated"] >= 1 and r.info["relaxed_opt"] <= opt * (1 + 1e-9)
+
+
+def test_state_cap_grows_with_the_time(monkeypatch):
+    """The cap is the larger of MAX_STATES and STATES_PER_S × the bound's time: a pool over
+    MAX_STATES is built when the time allows it."""
+    from etruck_opt.solvers import milp_setpart
+    from etruck_opt.solvers.milp_setpart import setpart_bound
+
+    inst = _cluster(5, 7, 210.0)
+    ctx, spec, _ = _spec(inst)
+    monkeypatch.setattr(milp_setpart, "MAX_STATES", 50)
+    monkeypatch.setattr(milp_setpart, "STATES_PER_S", 10 ** 6)
+    r = setpart_bound(ctx, spec, None, 5.0)
+    assert r.bound is not None and r.info["states"] > 50

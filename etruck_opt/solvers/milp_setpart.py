@@ -54,7 +54,8 @@ from .milp_common import Ctx, TruckSpec
 from .milp_cuts import quiet_highs
 
 MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
-MAX_STATES = 3_000_000  # DP states over all sources: beyond this the pool is not built (None);
+STATES_PER_S = 140_000  # with more time the cap grows: this many states per second of the bound's time
+MAX_STATES = 3_000_000  # DP states over all sources (at least): beyond the cap no pool is built (None);
 # 1T20S: 2.0–2.7 M on seeds 0, 2, 3, 5; seeds 1, 8, 9 have far more (9: 29.8 M) and are left to
 # the charge classes
 CHUNK = 8  # bits per lookup table in the pricing
@@ -171,9 +172,10 @@ class _Curves:
         return best
 
 
-def segment_pool(ctx: Ctx, spec: TruckSpec, t_end: float = math.inf) -> Pool | None:
+def segment_pool(ctx: Ctx, spec: TruckSpec, t_end: float = math.inf, max_states: int | None = None) -> Pool | None:
     """Every segment of the relaxation (see the module docstring), the least cost per (source,
-    deliveries, sink). None beyond MAX_STATES states in all or past `t_end`."""
+    deliveries, sink). None beyond `max_states` (default MAX_STATES) states in all or past `t_end`."""
+    cap = MAX_STATES if max_states is None else max_states
     stops = spec.stops
     dels = [p for p, s in enumerate(stops) if s.kind == "delivery"]
     dn = np.array([stops[p].node for p in dels])
@@ -204,28 +206,36 @@ def segment_pool(ctx: Ctx, spec: TruckSpec, t_end: float = math.inf) -> Pool | N
 
     for i, u in enumerate(srcs):
         budget = (spec.b0 if i == 0 else spec.cap) - spec.bmin
-        st = _dp(Ed, Edn, Td, Eh[u, dn], En[u, dn], Tt[u, dn], mask, budget, MAX_STATES - n_states, t_end)
+        st = _dp(Ed, Edn, Td, Eh[u, dn], En[u, dn], Tt[u, dn], mask, budget, cap - n_states, t_end)
         if st is None:
             return None
         S, L, cT, cE, cN, rq = st
         n_states += len(S)
+        o = np.lexsort((cE, L))  # by last delivery, then energy: a sink's candidates are prefixes
+        S, L, cT, cE, cN, rq = S[o], L[o], cT[o], cE[o], cN[o], rq[o]
+        starts = np.searchsorted(L, np.arange(len(dn) + 1))
         for kk, v in enumerate(sinks):
             to_end = kk == nc
             need = need_end if to_end else 0.0
-            if len(S):
-                E = cE + Eh[dn[L], v]
-                EN = cN + En[dn[L], v]
-                req = np.maximum(np.maximum(rq, cE + (mlast if to_end else mask)[L]), E + need)
-                ok = (req <= budget) & np.isfinite(E) & np.isfinite(Tt[dn[L], v])
+            thr = budget - Eh[dn, v] - need  # E + need ≤ budget
+            ix = np.concatenate([np.arange(a, a + np.searchsorted(cE[a:b], t, side="right"))
+                                 for a, b, t in zip(starts[:-1], starts[1:], thr)])
+            if len(ix):
+                Lx, cEx = L[ix], cE[ix]
+                E = cEx + Eh[dn[Lx], v]
+                EN = cN[ix] + En[dn[Lx], v]
+                req = np.maximum(np.maximum(rq[ix], cEx + (mlast if to_end else mask)[Lx]), E + need)
+                ok = (req <= budget) & np.isfinite(E) & np.isfinite(Tt[dn[Lx], v])
                 if ok.any():
-                    tt = cT[ok] + Tt[dn[L[ok]], v]
-                    c = tt + g_of(i, kk, EN[ok], req[ok])
-                    s_ = S[ok]
-                    o = np.lexsort((c, s_))
-                    s_, c = s_[o], c[o]
+                    ix, EN, req = ix[ok], EN[ok], req[ok]
+                    tt = cT[ix] + Tt[dn[L[ix]], v]
+                    c = tt + g_of(i, kk, EN, req)
+                    s_ = S[ix]
+                    o = np.argsort(s_)
+                    s_ = s_[o]
                     f = np.flatnonzero(np.r_[True, s_[1:] != s_[:-1]])
-                    lows = [np.minimum.reduceat(a[o], f) for a in (tt, EN[ok], req[ok])]
-                    blocks.append((np.full(len(f), i), np.full(len(f), kk + 1), s_[f], c[f], *lows))
+                    lows = [np.minimum.reduceat(a[o], f) for a in (c, tt, EN, req)]
+                    blocks.append((np.full(len(f), i), np.full(len(f), kk + 1), s_[f], *lows))
             e_uv = float(Eh[u, v])
             if v != u and not (i == 0 and to_end) and np.isfinite(e_uv) and np.isfinite(Tt[u, v]) and \
                     e_uv + need <= budget:  # straight from source to sink (a double charge)
@@ -517,7 +527,7 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
     info: dict = {}
     if not applicable(spec, ctx):
         return Result(None, info={"skipped": "not applicable"})
-    pool = segment_pool(ctx, spec, t_end)
+    pool = segment_pool(ctx, spec, t_end, max(MAX_STATES, int(STATES_PER_S * time_cap)))
     info["pool_s"] = time.perf_counter() - t0
     if pool is None:
         return Result(None, info={"skipped": "pool too large", **info})
