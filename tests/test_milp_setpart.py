@@ -104,13 +104,14 @@ def test_solve_uses_it_and_stays_optimal(monkeypatch):
 
 
 def test_state_cap_gives_no_bound(monkeypatch):
-    """Past MAX_STATES DP states (all sources) the pool is not built and no bound is claimed."""
+    """Past the cap of DP states (all sources) the pool is not built and no bound is claimed."""
     from etruck_opt.solvers import milp_setpart
     from etruck_opt.solvers.milp_setpart import setpart_bound
 
     inst = _cluster(5, 7, 210.0)
     ctx, spec, _ = _spec(inst)
     monkeypatch.setattr(milp_setpart, "MAX_STATES", 50)
+    monkeypatch.setattr(milp_setpart, "STATES_PER_S", 0)
     r = setpart_bound(ctx, spec, None, 5.0)
     assert r.bound is None and r.info["skipped"] == "pool too large"
 
