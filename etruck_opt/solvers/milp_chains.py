@@ -16,9 +16,12 @@ delivery once. Over the pool left by reduced-cost fixing this module
   the least charging time of the chain is a separable piecewise-linear program over the chain
   constraints L_j ≥ L_{j-1} − E_j. Its optimum lies at a vertex, where each level is a knot or
   a bound of its own or of a level tied to it through the chain, shifted by the energies in
-  between; a dynamic program over those candidates solves it exactly.
+  between; a dynamic program over those candidates solves it exactly (`charge`);
+* **solves one chain exactly** (`exact`): given each segment's Pareto-optimal orderings
+  (`milp_setpart.segment_labels`), a branch and bound over the segments' labels with that
+  coupled charging; unbranched segments stand at their least time, energy and requirement.
 
-The least of the coupled bounds over every chain below the target (or the target itself) is a
+The least of the coupled or exact bounds over every chain below the target (or the target itself) is a
 lower bound on every route. Measured on California 1T20S seed 0 (incumbent 51.352 h): the HiGHS
 integer master over the 15.6 k fixed segments reached 49.48 h in 57 s; the chain DP finds the
 relaxation's optimum, 50.48 h, in about 1 s.
