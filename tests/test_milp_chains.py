@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from test_milp_segments import _cluster, _reference, _spec, _strip
+from test_milp_setpart import route_segments
 
 
 def _pool(inst):
@@ -165,17 +166,7 @@ def test_held_to_the_optimal_routes_chain_the_arc_model_finds_the_optimum():
     inst = _strip(3)
     ref = _reference(inst)
     ctx, spec, pool, curves = _pool(inst)
-    bit = {spec.stops[p].node: i for i, p in enumerate(pool.dels)}
-    ch = {int(c): k + 1 for k, c in enumerate(ctx.cn)}
-    segs, src, S = [], 0, 0
-    for step in ref.routes[0].steps:
-        v = inst.network.index[step.node]
-        if step.kind == "charge":
-            segs.append((src, ch[v], S))
-            src, S = ch[v], 0
-        elif step.kind == "unload":
-            S |= 1 << bit[v]
-    segs.append((src, pool.nc + 1, S))
+    segs = route_segments(inst, ref, ctx, spec, pool)
     allowed = _allowed(spec, pool, segs)
     model = Model(ctx, [spec], [], Settings(mip_gap=1e-6))
     r = model.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()), 60.0)

@@ -38,6 +38,22 @@ def test_integer_master_proves_the_optimum(make, args):
     assert r.bound >= opt * (1 - 1e-3)
 
 
+def route_segments(inst, plan, ctx, spec, pool) -> list[tuple[int, int, int]]:
+    """A plan's route cut at its charges: (source, sink, delivery bits) in the pool's numbering."""
+    bit = {spec.stops[p].node: i for i, p in enumerate(pool.dels)}
+    ch = {int(c): k + 1 for k, c in enumerate(ctx.cn)}
+    pieces, src, S = [], 0, 0
+    for step in plan.routes[0].steps:
+        v = inst.network.index[step.node]
+        if step.kind == "charge":
+            pieces.append((src, ch[v], S))
+            src, S = ch[v], 0
+        elif step.kind == "unload":
+            S |= 1 << bit[v]
+    pieces.append((src, pool.nc + 1, S))
+    return pieces
+
+
 def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
     """Cut the reference route at its charges: each piece is in the pool, and the pool's costs of
     the pieces sum to at most the route's objective (driving + charging + unloading)."""
@@ -49,17 +65,7 @@ def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
     ctx, spec, _ = _spec(inst)
     pool = segment_pool(ctx, spec)
     names = inst.network.nodes
-    bit = {spec.stops[p].node: i for i, p in enumerate(pool.dels)}
-    ch = {int(c): k + 1 for k, c in enumerate(ctx.cn)}
-    pieces, src, S = [], 0, 0
-    for step in ref.routes[0].steps:
-        v = inst.network.index[step.node]
-        if step.kind == "charge":
-            pieces.append((src, ch[v], S))
-            src, S = ch[v], 0
-        elif step.kind == "unload":
-            S |= 1 << bit[v]
-    pieces.append((src, pool.nc + 1, S))
+    pieces = route_segments(inst, ref, ctx, spec, pool)
     assert len(pieces) == 3
     total = pool.const
     for a, b, s in pieces:
