@@ -105,19 +105,6 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
     # seeds (milp_setpart: 1T20S seed 0 49.0 h against the classes' 40.2 h), returning if it proves the gap
     sp_bound = None
     if best_obj < math.inf and len(dels) > SETPART_MIN_DELIVERIES and time_left >= SETPART_MIN_S:
-        def evaluate(order: list[int]) -> float | None:
-            nonlocal best_obj, best_arcs, saved
-            arcs = list(zip([0] + order, order + [spec.terminal]))
-            if sorted(order) != dels or arcs == best_arcs:
-                return None
-            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, t_end - time.perf_counter())))
-            if r2["status"] in ("optimal", "feasible") and r2["objective"] < best_obj - 1e-9:
-                best_obj, best_arcs, saved = r2["objective"], arcs, _values(arc)
-                return best_obj
-            if saved is not None:
-                _restore(saved)
-            return None
-
         def structure(allowed: dict[int, set]) -> tuple[float | None, float | None]:
             """The arc model held to a chain's arcs: its bound, and its route's objective if better."""
             nonlocal best_obj, best_arcs, saved
@@ -134,7 +121,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
                 return cutoff, None
             return r2["bound"], None
 
-        spr = setpart_bound(ctx, spec, best_obj, SETPART_SHARE * time_left, settings.mip_gap, evaluate, structure)
+        spr = setpart_bound(ctx, spec, best_obj, SETPART_SHARE * time_left, settings.mip_gap, structure)
         sp_bound = spr.bound
         info.append(("setpart", spr.info))
         if sp_bound is not None and best_obj - sp_bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9:

@@ -460,55 +460,6 @@ class Master:
             self.h.addRow(cut.lo, cut.up, len(nz), (off + nz).astype(np.int32), v[nz])
 
 
-def _order(ctx: Ctx, spec: TruckSpec, pool: Pool, segments: list[tuple[int, int, int]]) -> list[int]:
-    """Delivery stop indices in visiting order for a master solution: the segments chained from
-    the start (an Euler trail over the chargers), each segment's deliveries in the order of least
-    driving time (Held–Karp)."""
-    nc = pool.nc
-    left = list(segments)
-    trail, at = [], 0
-    while left:
-        nxt = [s for s in left if s[0] == at]
-        if not nxt:
-            break
-        # prefer a segment that does not end the trail while others remain
-        nxt.sort(key=lambda s: (s[1] == nc + 1, -bin(s[2]).count("1")))
-        seg = nxt[0]
-        left.remove(seg)
-        trail.append(seg)
-        at = seg[1]
-    nodes = [spec.stops[0].node] + [int(c) for c in ctx.cn] + [spec.stops[spec.terminal].node]
-    order: list[int] = []
-    for a, b, S in trail:
-        members = [i for i in range(len(pool.dels)) if (S >> i) & 1]
-        order += [pool.dels[i] for i in _held_karp(ctx, [spec.stops[pool.dels[i]].node for i in members],
-                                                    nodes[a], nodes[b], members)]
-    return order
-
-
-def _held_karp(ctx: Ctx, pts: list[int], u: int, v: int, ids: list[int]) -> list[int]:
-    """The least-time path u → all pts → v; returns ids in its order."""
-    m = len(pts)
-    if m <= 1:
-        return list(ids)
-    T = ctx.tau
-    best: dict[tuple[int, int], tuple[float, int]] = {(1 << k, k): (float(T[u, pts[k]]), -1) for k in range(m)}
-    for size in range(2, m + 1):
-        for comb in itertools.combinations(range(m), size):
-            S = sum(1 << k for k in comb)
-            for k in comb:
-                prev = S & ~(1 << k)
-                best[(S, k)] = min((best[(prev, j)][0] + float(T[pts[j], pts[k]]), j)
-                                   for j in comb if j != k and (prev, j) in best)
-    full = (1 << m) - 1
-    k = min(range(m), key=lambda k: best[(full, k)][0] + float(T[pts[k], v]))
-    out, S = [], full
-    while k != -1:
-        out.append(ids[k])
-        S, k = S & ~(1 << k), best[(S, k)][1]
-    return out[::-1]
-
-
 @dataclass
 class Result:
     bound: float | None  # a lower bound on the truck's objective (None: nothing proven)
@@ -518,12 +469,12 @@ class Result:
 
 
 def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, gap: float = 0.01,
-                  evaluate=None, structure=None) -> Result:
+                  structure=None) -> Result:
     """A lower bound on the best route of `spec` (module docstring). With an incumbent `ub` the
     pool is fixed by reduced costs and its chains are searched; it stops once the bound is within
-    `gap` of `ub`. `evaluate(order)` re-solves a visiting order (delivery stops) in the arc model
-    and returns its objective if better than the incumbent; `structure(allowed)` solves the arc
-    model held to a chain's arc options and returns (its bound, its objective if better). The
+    `gap` of `ub`. `structure(allowed)` solves the arc model held to some arc options (stop p →
+    {(stop q, chargers)}: a chain's, or one route's) and returns (its bound, its objective if
+    better than the incumbent); without it no route is re-solved and the incumbent stays. The
     bound is never above the incumbent (the last, if improved: `Result.value`)."""
     t0 = time.perf_counter()
     t_end = t0 + time_cap
@@ -571,7 +522,7 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
     # the fixed pool's chains (`milp_chains`): the relaxation's optimum within a room over the LP
     # that doubles up to the incumbent's, then every chain below the target with its coupled bound;
     # the chains that undercut the target, least bound first, are solved exactly (`structure`: the
-    # arc model held to the chain) or tried as routes (`evaluate`)
+    # arc model held to the chain, when a segment is too long to order exactly)
     red = M.fix(red, ub - last_lp)
     info["pool_fixed"] = len(M.pool)
     curves = _Curves(ctx, spec)
@@ -622,12 +573,8 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
                     orders = None if r[1] is None else [lab[1][i] for lab, i in zip(labs, r[1])]
                     if orders is not None and structure is not None:  # its route, chargers and all
                         val = structure(_allowed(spec, M.pool, segs, orders))[1]
-                    elif orders is not None and evaluate is not None:
-                        val = evaluate([p for o in orders for p in o])
             elif structure is not None:
                 b, val = structure(_allowed(spec, M.pool, segs))
-            elif evaluate is not None:
-                val = evaluate(_order(ctx, spec, M.pool, segs))
             exact[tuple(ks)] = b if b is not None else -math.inf
             if val is not None and val < ub - 1e-9:
                 ub = val
