@@ -91,10 +91,10 @@ def build(pool, red: np.ndarray, room: float, t_end: float = math.inf) -> Chains
                 k = g[jj[ok]]
                 nk.append((sm[ii[ok]] | pool.S[k]) * W + pool.snk[k])
                 nr.append(r[ok])
-        if not nk or time.perf_counter() > t_end:
-            if nk:
-                return None
+        if not nk:
             break
+        if time.perf_counter() > t_end:
+            return None
         nk, nr = np.concatenate(nk), np.concatenate(nr)
         if not len(nk):
             break

@@ -78,19 +78,19 @@ class Pool:
     snk: np.ndarray
     S: np.ndarray
     cost: np.ndarray
+    # each on its own a lower bound over the segment's orderings: driving hours, nominal energy
+    # used, α-requirement on leaving the source (for the coupled bound of `milp_chains`)
+    t: np.ndarray
+    en: np.ndarray
+    rq: np.ndarray
     dels: list[int]
     nc: int
     const: float  # unloading hours and the start time: in every route
     states: int = 0
-    # each on its own a lower bound over the segment's orderings: driving hours, nominal energy
-    # used, α-requirement on leaving the source (for the coupled bound of `milp_chains`)
-    t: np.ndarray | None = None
-    en: np.ndarray | None = None
-    rq: np.ndarray | None = None
 
     def take(self, ix: np.ndarray) -> "Pool":
-        return Pool(self.src[ix], self.snk[ix], self.S[ix], self.cost[ix], self.dels, self.nc, self.const,
-                    self.states, self.t[ix], self.en[ix], self.rq[ix])
+        return Pool(self.src[ix], self.snk[ix], self.S[ix], self.cost[ix], self.t[ix], self.en[ix], self.rq[ix],
+                    self.dels, self.nc, self.const, self.states)
 
     def __len__(self) -> int:
         return len(self.S)
@@ -105,9 +105,9 @@ def applicable(spec: TruckSpec, ctx: Ctx) -> bool:
 def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.ndarray, t0: np.ndarray,
         mask: np.ndarray, budget: float, room: int, t_end: float):
     """States (S, last, least time, least α-energy, least nominal energy, requirement bound before
-    `last`) of paths from
-    one source through the deliveries S ending at `last`, each with some ordering that meets every
-    earlier arrival requirement (`last`'s own is checked by the caller: it depends on what follows)."""
+    `last`) of paths from one source through the deliveries S ending at `last`, each with some
+    ordering that meets every earlier arrival requirement (`last`'s own is checked by the caller:
+    it depends on what follows). None past `room` states or `t_end`."""
     n = len(e0)
     j = np.arange(n)
     ok = np.isfinite(e0) & np.isfinite(t0) & (e0 <= budget)
@@ -249,8 +249,8 @@ def segment_pool(ctx: Ctx, spec: TruckSpec, t_end: float = math.inf, max_states:
         return None
     src, snk, S, cost, t, en, rq = (np.concatenate(a) for a in zip(*blocks))
     const = spec.t0 + sum(stops[p].unload for p in dels)
-    return Pool(src.astype(np.int64), snk.astype(np.int64), S.astype(np.int64), cost.astype(float), dels, nc,
-                const, n_states, t.astype(float), en.astype(float), rq.astype(float))
+    return Pool(src.astype(np.int64), snk.astype(np.int64), S.astype(np.int64), cost.astype(float),
+                t.astype(float), en.astype(float), rq.astype(float), dels, nc, const, n_states)
 
 
 # ---------------------------------------------------------------------------------- cuts
@@ -319,7 +319,6 @@ class Master:
         for r in range(self.n + 2):  # artificials keep the first LPs feasible
             h.addCol(ARTIFICIAL, 0.0, math.inf, 1, np.array([r], dtype=np.int32), np.array([1.0]))
         self.cols: list[tuple[int, int, int]] = []  # the LP's columns: (src, snk, S)
-        self.col_cost: list[float] = []
         self.in_lp = np.zeros(len(pool), dtype=bool)
         self._chunks: list[np.ndarray] | None = None  # the pool's delivery bits, CHUNK at a time
 
@@ -337,14 +336,13 @@ class Master:
             self.h.addCol(float(p.cost[k]), 0.0, math.inf, len(rows), np.array(rows, dtype=np.int32),
                           np.array(vals))
             self.cols.append(key)
-            self.col_cost.append(float(p.cost[k]))
         self.in_lp[ix] = True
 
     def reduced(self, y: np.ndarray) -> np.ndarray:
         p, n, nc = self.pool, self.n, self.nc
         red = p.cost.copy()
         bits = (np.arange(1 << CHUNK)[:, None] >> np.arange(CHUNK)) & 1
-        if self._chunks is None or len(self._chunks[0]) != len(p):
+        if self._chunks is None:  # reset by `fix`
             self._chunks = [((p.S >> q) & ((1 << CHUNK) - 1)).astype(np.intp) for q in range(0, n, CHUNK)]
         for q, ix in zip(range(0, n, CHUNK), self._chunks):
             pi = np.zeros(CHUNK)
@@ -387,7 +385,6 @@ class Master:
         self.pool = self.pool.take(keep)
         self.in_lp = self.in_lp[keep]
         self._chunks = None
-
         return red[keep]
 
     # ------------------------------------------------------------------ cuts
@@ -463,8 +460,7 @@ class Master:
 @dataclass
 class Result:
     bound: float | None  # a lower bound on the truck's objective (None: nothing proven)
-    order: list[int] = field(default_factory=list)  # the relaxation's best route (delivery stops), if solved
-    value: float | None = None  # that route's relaxed cost
+    value: float | None = None  # the objective of the best route `structure` returned, if better than the incumbent
     info: dict = field(default_factory=dict)
 
 
@@ -534,7 +530,7 @@ def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, 
         room = min(room, full_room)
         ch = milp_chains.build(M.pool, red, room, t_end)
         if ch is None:
-            info["chains"] = f"too many states within {room:.3g} h"
+            info["chains"] = f"too many states within {room:.3g} h, or out of time"
             break
         info.update(chain_room=room, chain_states=len(ch.keys))
         reach = last_lp + room  # every chain of relaxed cost up to here is in ch
