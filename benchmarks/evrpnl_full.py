@@ -59,9 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     from etruck_opt.importers.evrpnl import evrpnl_instance, read_bks, read_evrpnl
     from etruck_opt.instance import instance_from_json
     from etruck_opt.solvers import solve_instance
-    from etruck_opt.solvers.register_heuristics import register
 
-    register()
     data = Path(args.data)
     if not data.is_dir():
         print(f"E-VRP-NL benchmark not found at {data} (pass --data DIR); skipped.", file=sys.stderr)

@@ -18,9 +18,10 @@ import torch
 
 from etruck_opt.learn.graph_net import NetConfig
 from etruck_opt.learn.graph_obs import GraphBuilder, collate
-from etruck_opt.learn.graphppo import GraphPPOTrainer, PPOConfig, ScenarioSource, Setting
+from etruck_opt.learn.graphppo import GraphPPOTrainer, PPOConfig
 from etruck_opt.learn.policies import GraphPPOPolicy, load_graphppo
 from etruck_opt.policies.base import Decision
+from etruck_opt.scenarios import ScenarioSource, Setting
 from etruck_opt.sim.engine import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -28,11 +28,11 @@ import os
 import sys
 import time
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from .errors import InstanceError, SolverError
+from .scenarios import ScenarioSource, Setting
 
 KEY_COLUMNS = ("instance", "scenario", "method")
 TIMING_COLUMNS = ("exec_time_s", "setup_time_s", "decide_time_s", "wall_time_s")
@@ -41,76 +41,44 @@ _FLUSH_ROWS = 25
 _FLUSH_SECONDS = 10.0
 
 
-@dataclass(frozen=True)
-class Source:
-    """Where the instance of a scenario comes from: a setting drawn per scenario, or one instance."""
-
-    key: str  # the `instance` column: "10T3S" or the file path as given
-    fingerprint: str  # what must match when a run resumes into an existing output
-    trucks: int
-    stops: int
-    mode: str
-    network: Any = None  # setting: the Network; instance: None
-    network_ref: str | None = None
-    instance: Any = None  # instance: the Instance
-
-    def instance_for(self, scenario_seed: int) -> Any:
-        if self.instance is not None:
-            return self.instance
-        from .generate import generate_instance
-
-        return generate_instance(self.network, self.trucks, self.stops, self.mode, scenario_seed,
-                                 network_path=self.network_ref)
-
-
 # ---------------------------------------------------------------------------- resolving inputs
 
-def resolve_sources(source: Any, network: str = "synthetic", mode: str | None = None) -> list[Source]:
+def resolve_sources(source: Any, network: str = "synthetic", mode: str | None = None) -> list[ScenarioSource]:
     """Settings ('10T3S'), instance files, globs, `Instance` objects, or a list of them."""
     items = list(source) if isinstance(source, (list, tuple)) else [source]
     if not items:
         raise InstanceError("evaluate", "source", "give at least one setting or instance file")
-    out: list[Source] = []
+    out: list[ScenarioSource] = []
     net_cache: dict[str, tuple[Any, str]] = {}
     for item in items:
         for src in _resolve_one(item, network, mode, net_cache):
-            if any(s.key == src.key for s in out):
-                raise InstanceError(src.key, "source", "listed twice")
+            if any(s.name == src.name for s in out):
+                raise InstanceError(src.name, "source", "listed twice")
             out.append(src)
     return out
 
 
-def _resolve_one(item: Any, network: str, mode: str | None, net_cache: dict) -> list[Source]:
-    from .instance import Instance, load_instance
+def _resolve_one(item: Any, network: str, mode: str | None, net_cache: dict) -> list[ScenarioSource]:
+    from .instance import Instance
 
     if isinstance(item, Instance):
-        return [_instance_source(item.name, item, f"instance {item.name}")]
+        return [ScenarioSource.fixed(item)]
     text = os.fspath(item)
     if Path(text).is_file():
-        return [_instance_source(text, load_instance(text), f"file {Path(text).resolve()}")]
+        return [ScenarioSource.from_file(text)]
     if any(ch in text for ch in "*?["):
         files = sorted(glob.glob(text))
         if not files:
             raise InstanceError(text, "--instances", "the pattern matches no file")
-        return [_instance_source(f, load_instance(f), f"file {Path(f).resolve()}") for f in files]
-    from .generate import parse_setting
-
+        return [ScenarioSource.from_file(f) for f in files]
     if text.lower().endswith(".json") or os.sep in text:
         raise InstanceError(text, "(file)", "no such file")
-    trucks, stops = parse_setting(text)
+    setting = Setting.parse(text, mode)  # the mode as `etruck generate` when none is given
     if network not in net_cache:
         from .network import resolve_network
 
         net_cache[network] = resolve_network(network)
-    net, ref = net_cache[network]
-    m = mode or ("flexible" if trucks == 1 and stops >= 10 else "sequential")  # as `etruck generate`
-    key = f"{trucks}T{stops}S"
-    return [Source(key, f"setting {key} {m} on {ref}", trucks, stops, m, net, ref)]
-
-
-def _instance_source(key: str, inst: Any, fingerprint: str) -> Source:
-    mode = inst.trucks[0].order if inst.trucks else "sequential"
-    return Source(key, fingerprint, len(inst.trucks), inst.max_stops, mode, instance=inst)
+    return [ScenarioSource(network, [setting], resolved=net_cache[network])]
 
 
 def split_methods(text: str) -> list[str]:
@@ -146,7 +114,8 @@ def resolve_methods(methods: str | Sequence[str]) -> list[tuple[str, str]]:
                 raise InstanceError(name, "--methods", "policy file does not exist")
             out.append((m, f"{Path(name).resolve()}:{arg}"))
         else:
-            raise InstanceError("--methods", "methods", f"unknown method {m!r} (known: {', '.join(known)}, or path.py:Class)")
+            raise InstanceError("--methods", "methods",
+                                f"unknown method {m!r} (known: {', '.join(known)}, or path.py:Class)")
         if [lbl for lbl, _ in out].count(m) > 1:
             raise InstanceError("--methods", "methods", f"{m!r} listed twice")
     return out
@@ -173,14 +142,14 @@ class _Timed:
         return getattr(self._policy, name)
 
 
-def run_unit(source: Source, scenario_seed: int, label: str, spec: str, base_seed: int,
+def run_unit(source: ScenarioSource, scenario_seed: int, label: str, spec: str, base_seed: int,
              deterministic: bool = False, instance: Any = None) -> dict:
     """One (scenario, method) row: a fresh policy and simulator, the episode, its metrics and stats."""
     from .policies import load_policy
     from .sim.engine import Simulator
     from .sim.runner import run_episode
 
-    inst = instance if instance is not None else source.instance_for(scenario_seed)
+    inst = instance if instance is not None else source.make(scenario_seed)
     t0 = time.perf_counter()
     policy = load_policy(spec, inst, base_seed)
     built = time.perf_counter() - t0
@@ -188,8 +157,9 @@ def run_unit(source: Source, scenario_seed: int, label: str, spec: str, base_see
     sim = Simulator(inst, deterministic=True if deterministic else None)
     metrics = run_episode(sim, timed, scenario_seed)
     wall = time.perf_counter() - t0
-    row: dict[str, Any] = {"instance": source.key, "scenario": int(scenario_seed), "method": label,
-                           "trucks": source.trucks, "stops": source.stops, **metrics.row()}
+    setting = source.settings[0]
+    row: dict[str, Any] = {"instance": source.name, "scenario": int(scenario_seed), "method": label,
+                           "trucks": setting.trucks, "stops": setting.stops, **metrics.row()}
     row["truncated"] = bool(row["truncated"])
     row["decide_time_s"] = row["exec_time_s"]
     row["setup_time_s"] = built + timed.reset_s
@@ -242,7 +212,7 @@ def _run_chunk(ctx: dict, chunk: list[tuple]) -> dict:
             key, seed, label, spec = unit
             src = ctx["sources"][key]
             if last != (key, seed):
-                inst, last = src.instance_for(seed), (key, seed)
+                inst, last = src.make(seed), (key, seed)
             rows.append(run_unit(src, seed, label, spec, ctx["seed"], ctx["deterministic"], inst))
     except InstanceError as exc:
         return {"rows": rows, "error": ("instance", (exc.file, exc.field, exc.reason), unit, "")}
@@ -323,7 +293,8 @@ def _backend_ray(ctx: dict, chunks: list, workers: int, ray_address: str | None,
     try:
         import ray
     except ImportError:
-        raise SolverError("the ray backend needs Ray: pip install -e \".[ray]\" (or pip install \"ray[default]\")") from None
+        raise SolverError("the ray backend needs Ray: pip install -e \".[ray]\" "
+                          "(or pip install \"ray[default]\")") from None
     import logging
     import uuid
 
@@ -434,7 +405,7 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
     meths = resolve_methods(methods)
     labels = [lbl for lbl, _ in meths]
     meta = {"version": 1, "deterministic": bool(deterministic),
-            "sources": {s.key: s.fingerprint for s in srcs}}
+            "sources": {s.name: s.fingerprint for s in srcs}}
     old, old_meta = None, {}
     if output is not None and Path(output).exists():
         old, old_meta = read_results(output)
@@ -443,8 +414,8 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
     done = set()
     if old is not None:
         done = set(zip(old["instance"], old["scenario"].astype(int), old["method"]))
-    units = [(s.key, seed + k, lbl, spec) for s in srcs for k in range(scenarios) for lbl, spec in meths
-             if (s.key, seed + k, lbl) not in done]
+    units = [(s.name, seed + k, lbl, spec) for s in srcs for k in range(scenarios) for lbl, spec in meths
+             if (s.name, seed + k, lbl) not in done]
     new_rows: list[dict] = []
     state = {"flushed": 0, "t": time.monotonic()}
 
@@ -453,7 +424,7 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
         if not parts:
             return pd.DataFrame(columns=list(KEY_COLUMNS))
         df = pd.concat(parts, ignore_index=True) if len(parts) > 1 else parts[0]
-        return _order(df, [s.key for s in srcs], labels)
+        return _order(df, [s.name for s in srcs], labels)
 
     def flush(force: bool = False) -> None:
         if output is None or len(new_rows) == state["flushed"]:
@@ -463,7 +434,7 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
             state["flushed"], state["t"] = len(new_rows), time.monotonic()
 
     if units:
-        ctx = {"sources": {s.key: s for s in srcs}, "seed": seed, "deterministic": bool(deterministic)}
+        ctx = {"sources": {s.name: s for s in srcs}, "seed": seed, "deterministic": bool(deterministic)}
         parallel = workers > 1 or backend == "ray"
         size = chunk_size or (max(1, min(16, len(units) // (workers * 8))) if parallel else 1)
         chunks = [units[i:i + size] for i in range(0, len(units), size)]
@@ -489,7 +460,7 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
     elif output is not None and old is not None and old_meta.get("sources") != meta["sources"]:
         write_results(output, table(), meta)  # nothing to run, but record the sources of this run
     df = table()
-    wanted = df["instance"].isin([s.key for s in srcs]) & df["method"].isin(labels) & \
+    wanted = df["instance"].isin([s.name for s in srcs]) & df["method"].isin(labels) & \
         df["scenario"].between(seed, seed + scenarios - 1)
     return df[wanted].reset_index(drop=True)
 
@@ -498,7 +469,8 @@ def _check_resume(output: Any, old: dict, new: dict) -> None:
     if not old:
         return
     if bool(old.get("deterministic", False)) != new["deterministic"]:
-        raise InstanceError(output, "evaluation", "holds results of a run with a different --deterministic; use another -o")
+        raise InstanceError(output, "evaluation",
+                            "holds results of a run with a different --deterministic; use another -o")
     for key, fp in new["sources"].items():
         have = old.get("sources", {}).get(key)
         if have is not None and have != fp:
@@ -515,8 +487,7 @@ class _Progress:
     def __enter__(self) -> "_Progress":
         if self.show:
             from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn,
-                                       TimeRemainingColumn)
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
             self._prog = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                                   TimeElapsedColumn(), "eta", TimeRemainingColumn(), console=Console(stderr=True),

@@ -44,6 +44,11 @@ def parse_setting(text: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
+def default_mode(trucks: int, stops: int) -> str:
+    """The order mode a setting implies: one truck with ≥ 10 stops is the flexible EVRP benchmark (1T20S)."""
+    return "flexible" if trucks == 1 and stops >= 10 else "sequential"
+
+
 def profile_for(mode: str) -> Profile:
     return EVRP if mode == "flexible" else FLEET
 

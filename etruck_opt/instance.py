@@ -1,8 +1,8 @@
-"""Instance and its parts (frozen dataclasses); JSON load / save; validation with clear errors.
+"""Instance and its parts (frozen dataclasses); JSON load / save with clear errors.
 
 The JSON format is documented in docs/instance-format.md and its JSON Schema ships as
-etruck_opt/schema/instance.schema.json. Structure is checked by the schema, meaning (nodes
-that exist, matrices that are square and finite, battery bounds, reachable stops) here.
+etruck_opt/schema/instance.schema.json. Structure (the schema) and meaning (nodes that exist,
+battery bounds, reachable stops) are checked by etruck_opt.validate, the matrices by etruck_opt.network.
 """
 from __future__ import annotations
 
@@ -16,17 +16,18 @@ from pathlib import Path
 from typing import Any
 
 from .charging import ChargingCurve
-from .errors import InstanceError
 from .network import Network, load_network_ref, network_from_json, synthetic
 from .uncertainty import EnergyNoise, TravelNoise, Uncertainty, UnloadingNoise
 from .util import atomic_write_text, read_json
+from .validate import check_schema, check_semantics
 
-SCHEMA_PATH = Path(__file__).with_name("schema") / "instance.schema.json"
 FORMAT = "etruck-opt/instance"
 
 
 @dataclass(frozen=True)
 class Charger:
+    """A charging station: its node, number of ports and charging curve."""
+
     node: str
     ports: int
     curve: ChargingCurve
@@ -35,6 +36,9 @@ class Charger:
 
 @dataclass(frozen=True)
 class Truck:
+    """One truck: battery (kWh), start, deliveries in `order` (sequential or flexible), optional end and
+    duration limit."""
+
     id: str
     battery_kwh: float
     min_energy_kwh: float
@@ -48,6 +52,8 @@ class Truck:
 
 @dataclass(frozen=True)
 class RewardWeights:
+    """Reward per hour of time, per delivery and per failed truck."""
+
     time: float = 1.0
     delivery: float = 500.0
     failure: float = -1000.0
@@ -55,6 +61,8 @@ class RewardWeights:
 
 @dataclass(frozen=True)
 class DecisionSettings:
+    """The decision process: safety factor α, charge durations offered, chargers offered, reward, limits."""
+
     alpha: float = 1.2
     charge_durations_h: tuple[float, ...] = tuple(float(h) for h in range(1, 13))
     k_chg: int = 5
@@ -83,17 +91,21 @@ class Instance:
 
     @cached_property
     def charger_index(self) -> dict[str, int]:
+        """Charger node name → index in `chargers`."""
         return {c.node: k for k, c in enumerate(self.chargers)}
 
     def unloading_time_h(self, node: str) -> float:
+        """Unloading time at `node` (its own value, else the default)."""
         return dict(self.unloading_h_by_node).get(node, self.unloading_h)
 
     @property
     def max_stops(self) -> int:
+        """The most deliveries of any truck."""
         return max((len(t.deliveries) for t in self.trucks), default=0)
 
     @property
     def max_steps(self) -> int:
+        """The decision-step limit of an episode (the setting, else 7.5 per truck and stop)."""
         if self.decision.max_steps is not None:
             return self.decision.max_steps
         return int(math.ceil(len(self.trucks) * max(self.max_stops, 1) * 7.5))
@@ -111,6 +123,7 @@ def load_instance(path: str | os.PathLike) -> Instance:
 
 
 def instance_from_json(data: Any, source: str | os.PathLike = "<instance>") -> Instance:
+    """Validate and build an instance from its JSON object; errors name `source`."""
     source = Path(source)
     check_schema(data, source)
     net_json = data["network"]
@@ -147,8 +160,6 @@ def instance_from_json(data: Any, source: str | os.PathLike = "<instance>") -> I
         deliveries_pool=tuple(data.get("deliveries_pool", ())),
         fleet=tuple(sorted(data.get("fleet", {}).items())),
     )
-    from .validate import check_semantics  # local: validate imports this module's types
-
     check_semantics(inst, source)
     return inst
 
@@ -169,8 +180,10 @@ def _curve(c: dict) -> ChargingCurve:
         return ChargingCurve("cccv", peak_kw=float(c.get("peak_kw", 50.0)), floor_kw=float(c.get("floor_kw", 25.0)),
                              efficiency=float(c.get("efficiency", 0.85)))
     if kind == "linear":
-        return ChargingCurve("linear", power_kw=float(c.get("power_kw", 50.0)), efficiency=float(c.get("efficiency", 1.0)))
-    return ChargingCurve("piecewise_linear", breakpoints=tuple((float(t), float(b)) for t, b in c.get("breakpoints", [])))
+        return ChargingCurve("linear", power_kw=float(c.get("power_kw", 50.0)),
+                             efficiency=float(c.get("efficiency", 1.0)))
+    breakpoints = tuple((float(t), float(b)) for t, b in c.get("breakpoints", []))
+    return ChargingCurve("piecewise_linear", breakpoints=breakpoints)
 
 
 def _charger(c: dict) -> Charger:
@@ -198,55 +211,6 @@ def _decision(d: dict) -> DecisionSettings:
     return DecisionSettings(reward=_sub(RewardWeights, d.get("reward", {})), **kw)
 
 
-def check_schema(data: Any, source: Path, definition: str | None = None) -> None:
-    """Validate against the shipped schema (or one of its $defs, e.g. 'network')."""
-    import jsonschema
-
-    if definition is None:
-        schema = _schema()
-    else:  # matrices are checked (faster, with their own messages) by network_from_json
-        defs = dict(_schema()["$defs"])
-        node = json.loads(json.dumps(defs[definition]))
-        for key in ("travel_time_h", "energy_kwh", "distance_km"):
-            if key in node.get("properties", {}):
-                node["properties"][key] = {"type": "array"}
-        defs[definition] = node
-        schema = {"$defs": defs, "$ref": f"#/$defs/{definition}"}
-    validator = jsonschema.Draft202012Validator(schema)
-    error = jsonschema.exceptions.best_match(validator.iter_errors(data))
-    if error is not None:
-        field = _field(error.absolute_path)
-        if definition is not None:
-            field = definition if field == "(top level)" else f"{definition}.{field}"
-        raise InstanceError(source, field, _reason(error)) from None
-
-
-def _schema() -> dict:
-    global _SCHEMA
-    if _SCHEMA is None:
-        _SCHEMA = json.loads(SCHEMA_PATH.read_text())
-    return _SCHEMA
-
-
-_SCHEMA: dict | None = None
-
-
-def _field(path: Any) -> str:
-    out = ""
-    for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out or "(top level)"
-
-
-def _reason(error: Any) -> str:
-    msg = error.message
-    if len(msg) > 160:
-        msg = msg[:157] + "..."
-    if error.validator == "oneOf" and list(error.absolute_path) == ["network"]:
-        return "must be {\"path\": ...} or an embedded network with nodes, travel_time_h and energy_kwh"
-    return msg
-
-
 # ---------------------------------------------------------------- Instance -> JSON
 
 def instance_to_json(inst: Instance, out_dir: str | os.PathLike | None = None) -> dict:
@@ -263,8 +227,8 @@ def instance_to_json(inst: Instance, out_dir: str | os.PathLike | None = None) -
     d = inst.decision
     return {
         "format": FORMAT, "version": 1, "name": inst.name, "network": network,
-        "chargers": [{"node": c.node, "ports": c.ports, "curve": c.curve.to_json(), **({"name": c.name} if c.name else {})}
-                     for c in inst.chargers],
+        "chargers": [{"node": c.node, "ports": c.ports, "curve": c.curve.to_json(),
+                      **({"name": c.name} if c.name else {})} for c in inst.chargers],
         "trucks": [{"id": t.id, "battery_kwh": t.battery_kwh, "min_energy_kwh": t.min_energy_kwh,
                     "initial_energy_kwh": t.initial_energy_kwh, "start": t.start, "deliveries": list(t.deliveries),
                     "order": t.order, "end": t.end, "max_duration_h": t.max_duration_h} for t in inst.trucks],

@@ -16,10 +16,13 @@ from typing import Any
 import numpy as np
 
 from .errors import InstanceError
+from .validate import check_schema
 
 
 @dataclass(frozen=True, eq=False)
 class Network:
+    """Nodes with asymmetric travel-time and energy matrices (read-only; NaN where no edge)."""
+
     nodes: tuple[str, ...]
     time_h: np.ndarray  # (n, n), NaN where there is no edge
     energy_kwh: np.ndarray
@@ -29,6 +32,7 @@ class Network:
 
     @cached_property
     def index(self) -> dict[str, int]:
+        """Node name → index."""
         return {n: k for k, n in enumerate(self.nodes)}
 
     @cached_property
@@ -38,16 +42,21 @@ class Network:
 
     @cached_property
     def energy_rows(self) -> list[list[float]]:
+        """Energy row lists for fast scalar access in the simulator."""
         return self.energy_kwh.tolist()
 
     @property
     def n(self) -> int:
+        """Number of nodes."""
         return len(self.nodes)
 
     def has_edge(self, u: int, v: int) -> bool:
+        """Whether u → v is a road."""
         return not math.isnan(self.time_h[u, v])
 
     def to_json(self) -> dict:
+        """The embedded-network JSON object (null where no edge)."""
+
         def mat(a: np.ndarray) -> list:
             return [[None if math.isnan(x) else x for x in row] for row in a.tolist()]
 
@@ -146,8 +155,6 @@ def load_network_ref(path: str | os.PathLike, source: Any = None) -> Network:
             d = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise InstanceError(path, "(file)", f"not a readable network JSON file ({exc})") from None
-        from .instance import check_schema
-
         check_schema(d, path, "network")
     net = network_from_json(d, path, "network")
     _CACHE[key] = net

@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -405,7 +405,3 @@ def step_decision(sim: Any, action: Any) -> float:
             return sim.step_drive(int(arg))
         raise ValueError(f"unknown action {action!r}")
     return sim.step(int(action))
-
-
-def with_status(plan: Plan, status: str, reason: str = "") -> Plan:
-    return replace(plan, status=status, reason=reason or plan.reason)

@@ -1,14 +1,66 @@
-"""Semantic checks of an instance, after the JSON Schema: nodes exist, batteries are consistent,
-every stop is reachable. Each failure is one InstanceError naming file, field and reason."""
+"""Checks of instance and network files: structure against the shipped JSON Schema, then meaning
+(nodes exist, batteries are consistent, every stop is reachable). Each failure is one
+InstanceError naming file, field and reason."""
 from __future__ import annotations
 
+import json
 import math
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 from .errors import InstanceError
 
+SCHEMA_PATH = Path(__file__).with_name("schema") / "instance.schema.json"
+HOURS_OF_DAY = "must be [start, end] hours of day with 0 ≤ start ≤ end ≤ 24"
+
+
+def check_schema(data: Any, source: Any, definition: str | None = None) -> None:
+    """Validate against the shipped schema (or one of its $defs, e.g. 'network')."""
+    import jsonschema
+
+    if definition is None:
+        schema = _schema()
+    else:  # matrices are checked (faster, with their own messages) by network_from_json
+        defs = dict(_schema()["$defs"])
+        node = json.loads(json.dumps(defs[definition]))
+        for key in ("travel_time_h", "energy_kwh", "distance_km"):
+            if key in node.get("properties", {}):
+                node["properties"][key] = {"type": "array"}
+        defs[definition] = node
+        schema = {"$defs": defs, "$ref": f"#/$defs/{definition}"}
+    validator = jsonschema.Draft202012Validator(schema)
+    error = jsonschema.exceptions.best_match(validator.iter_errors(data))
+    if error is not None:
+        field = _field(error.absolute_path)
+        if definition is not None:
+            field = definition if field == "(top level)" else f"{definition}.{field}"
+        raise InstanceError(source, field, _reason(error)) from None
+
+
+@cache
+def _schema() -> dict:
+    return json.loads(SCHEMA_PATH.read_text())
+
+
+def _field(path: Any) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "(top level)"
+
+
+def _reason(error: Any) -> str:
+    msg = error.message
+    if len(msg) > 160:
+        msg = msg[:157] + "..."
+    if error.validator == "oneOf" and list(error.absolute_path) == ["network"]:
+        return "must be {\"path\": ...} or an embedded network with nodes, travel_time_h and energy_kwh"
+    return msg
+
 
 def check_semantics(inst: Any, source: Any) -> None:
+    """Check what the schema cannot: node names, battery bounds, reachable stops, curves, noise ranges."""
     net = inst.network
     idx = net.index
 
@@ -53,7 +105,8 @@ def check_semantics(inst: Any, source: Any) -> None:
         for c in inst.chargers:
             if c.curve.kind == "piecewise_linear" and abs(c.curve.breakpoints[-1][1] - t.battery_kwh) > 1e-6:
                 raise InstanceError(source, f"{f}.battery_kwh",
-                                    f"{t.battery_kwh} differs from the last breakpoint level of the curve at {c.node!r}")
+                                    f"{t.battery_kwh} differs from the last breakpoint level of the curve "
+                                    f"at {c.node!r}")
 
     for k, (n, _) in enumerate(inst.unloading_h_by_node):
         node(n, f"unloading_h_by_node.{n}")
@@ -71,10 +124,10 @@ def check_semantics(inst: Any, source: Any) -> None:
             raise InstanceError(source, f, "must be [low, high] with 0 ≤ low ≤ high")
     for k, (a, b) in enumerate(u.travel.rush_windows_h):
         if not 0.0 <= a <= b <= 24.0:
-            raise InstanceError(source, f"uncertainty.travel.rush_windows_h[{k}]", "must be [start, end] hours of day with 0 ≤ start ≤ end ≤ 24")
+            raise InstanceError(source, f"uncertainty.travel.rush_windows_h[{k}]", HOURS_OF_DAY)
     a, b = u.unloading.business_hours_h
     if not 0.0 <= a <= b <= 24.0:
-        raise InstanceError(source, "uncertainty.unloading.business_hours_h", "must be [start, end] hours of day with 0 ≤ start ≤ end ≤ 24")
+        raise InstanceError(source, "uncertainty.unloading.business_hours_h", HOURS_OF_DAY)
     if not u.travel.clip[0] <= 1.0 <= u.travel.clip[1]:
         raise InstanceError(source, "uncertainty.travel.clip", "must contain 1 (the nominal time)")
 

@@ -3,7 +3,7 @@ import pytest
 
 from etruck_opt.instance import instance_from_json
 from etruck_opt.solvers import solve_instance
-from etruck_opt.solvers.charging_cvx import optimize_route_charging, polish_plan, route_of
+from etruck_opt.solvers.fixed_route import optimize_route_charging, polish_plan, route_of
 
 FAST = {"type": "piecewise_linear", "breakpoints": [[0, 0], [0.5, 30.0], [1.0, 45.0], [1.5, 50.0]]}
 SLOW = {"type": "piecewise_linear", "breakpoints": [[0, 0], [1.0, 30.0], [2.0, 45.0], [3.0, 50.0]]}

@@ -181,6 +181,30 @@ def test_console_script_installed():
         assert verb in r.stdout
 
 
+# ---------------------------------------------------------------- the parser
+
+def test_build_parser_has_every_verb():
+    from etruck_opt.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if a.dest == "verb"]
+    assert list(sub.choices) == ["generate", "validate", "import", "simulate", "solve", "train", "evaluate",
+                                 "report", "generalize", "plot"]
+    for verb, p in sub.choices.items():  # every verb runs something, and its errors keep the one-line contract
+        assert callable(p.get_default("run")) or verb == "plot", verb
+        assert type(p) is type(parser)
+
+
+def test_bad_arguments_are_one_line_exit_2(capsys):
+    from etruck_opt.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--seed", "-1"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("etruck simulate: arguments:")
+
+
 # ---------------------------------------------------------------- the README
 
 def _readme_first_command() -> str | None:

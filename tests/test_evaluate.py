@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -13,9 +12,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from etruck_opt import report as rep
 from etruck_opt.cli import main
 from etruck_opt.evaluate import TIMING_COLUMNS, evaluate, read_results
-from etruck_opt import report as rep
 
 ROOT = Path(__file__).resolve().parents[1]
 CALIFORNIA = ROOT.parent / "shared" / "data" / "california"
@@ -59,7 +58,8 @@ def test_killed_after_k_rows_then_resumed_gives_the_uninterrupted_table(tmp_path
     pd.testing.assert_frame_equal(stable(on_disk2), stable(baseline))
     # the first five rows were not recomputed: their timings are the ones written before the "kill"
     kept = on_disk2.set_index(["scenario", "method"]).loc[sorted(done)]
-    assert (kept["wall_time_s"].to_numpy() == on_disk.set_index(["scenario", "method"]).loc[sorted(done)]["wall_time_s"].to_numpy()).all()
+    before = on_disk.set_index(["scenario", "method"]).loc[sorted(done)]
+    assert (kept["wall_time_s"].to_numpy() == before["wall_time_s"].to_numpy()).all()
 
 
 def test_resume_with_a_process_pool_and_a_method_added(tmp_path, baseline):
@@ -131,7 +131,8 @@ def test_processes_and_ray_give_identical_rows(baseline):
 
 def test_rows_match_etruck_simulate(capsys, baseline):
     """Same scenario seeds and instances as `etruck simulate --setting` (the paper's protocol)."""
-    assert main(["simulate", "--setting", "3T2S", "--policy", "random", "--scenarios", "6", "--seed", "3", "--json"]) == 0
+    assert main(["simulate", "--setting", "3T2S", "--policy", "random", "--scenarios", "6", "--seed", "3",
+                 "--json"]) == 0
     episodes = json.loads(capsys.readouterr().out)["episodes"]
     ours = baseline[baseline["method"] == "random"]
     assert [e["scenario"] for e in episodes] == list(ours["scenario"])
@@ -158,6 +159,25 @@ def test_policy_stats_become_columns(tmp_path):
     df = evaluate("1T1S", f"{tmp_path / 'stats.py'}:WithStats", scenarios=3, progress=False)
     assert list(df["gap"]) == pytest.approx([0.0, 0.01, 0.02])
     assert set(df["status"]) == {"optimal"} and list(df["stat_reward"]) == [1.0] * 3
+
+
+def test_sources_draw_the_generator_instance_of_each_seed(tmp_path):
+    from etruck_opt.evaluate import resolve_sources
+    from etruck_opt.generate import default_mode, generate_instance
+    from etruck_opt.instance import instance_to_json
+    from etruck_opt.network import synthetic
+
+    assert (default_mode(1, 20), default_mode(1, 9), default_mode(2, 20)) == ("flexible", "sequential", "sequential")
+    (drawn,) = resolve_sources("1T20S")
+    assert (drawn.name, drawn.fingerprint, drawn.settings[0].mode) == ("1T20S", "setting 1T20S flexible on synthetic:0",
+                                                                       "flexible")
+    for seed in (0, 3):
+        want = generate_instance(synthetic(0), 1, 20, "flexible", seed, network_path="synthetic:0")
+        assert instance_to_json(drawn.make(seed)) == instance_to_json(want)
+    path = str(ROOT / "instances" / "5T3S.json")
+    (fixed,) = resolve_sources(path)
+    assert fixed.name == path and fixed.fingerprint == f"file {Path(path).resolve()}"
+    assert fixed.make(0) is fixed.make(7) and (fixed.settings[0].trucks, fixed.settings[0].stops) == (5, 3)
 
 
 def test_method_lists_keep_the_options_of_a_method_together():
@@ -188,7 +208,8 @@ def hand_rows() -> pd.DataFrame:
     for m in ("ref", "a", "b"):
         for k in range(4):
             rows.append({"instance": "X", "scenario": k, "method": m, "reward": r[m][k], "success": float(s[m][k]),
-                         "soc_at_finish": 0.1 * (k + 1), "deliveries": k, "charging_sessions": 1, "charging_time_h": 2.0,
+                         "soc_at_finish": 0.1 * (k + 1), "deliveries": k, "charging_sessions": 1,
+                         "charging_time_h": 2.0,
                          "waiting_time_h": 0.0, "routing_time_h": 3.0 + k, "unloading_time_h": 0.2,
                          "total_time_h": 5.2 + k, "exec_time_s": 0.01})
     return pd.DataFrame(rows)
@@ -262,7 +283,7 @@ def traced():
     from etruck_opt.sim.engine import Simulator
     from etruck_opt.sim.runner import run_episode
 
-    inst = resolve_sources("12T3S")[0].instance_for(5)
+    inst = resolve_sources("12T3S")[0].make(5)
     sim = Simulator(inst, trace=True)
     m = run_episode(sim, load_policy("heuristic", inst), 5)
     return inst, sim.trace_rows, m
@@ -325,7 +346,8 @@ def test_cli_evaluate_report_plot_generalize(tmp_path, capsys):
     trace = tmp_path / "trace.csv"
     assert main(["simulate", "--setting", "4T2S", "--scenarios", "2", "--trace", str(trace)]) == 0
     for argv in (["charging-curve", "--soc0", "0.2"], ["gantt", str(trace), "--scenario", "1"],
-                 ["occupancy", "--setting", "4T2S", "--seed", "1"], ["routes", "--instance", str(ROOT / "instances/1T3S.json")],
+                 ["occupancy", "--setting", "4T2S", "--seed", "1"],
+                 ["routes", "--instance", str(ROOT / "instances/1T3S.json")],
                  ["routes", str(trace), "--setting", "4T2S"], ["winratio", str(out)]):
         target = tmp_path / f"{argv[0]}.svg"
         assert main(["plot", *argv, "-o", str(target)]) == 0, argv

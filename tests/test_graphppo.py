@@ -17,10 +17,11 @@ from etruck_opt.generate import generate_instance
 from etruck_opt.learn.checkpoint import load_checkpoint, save_checkpoint
 from etruck_opt.learn.graph_net import GraphActorCritic, NetConfig, choose
 from etruck_opt.learn.graph_obs import NODE_TYPES, GraphBuilder, collate
-from etruck_opt.learn.graphppo import (GraphPPOTrainer, PPOConfig, ScenarioSource, Setting, evaluate_model,
-                                       evaluate_policy, load_model, summarize)
+from etruck_opt.learn.graphppo import GraphPPOTrainer, PPOConfig, evaluate_model, evaluate_policy, load_model
 from etruck_opt.network import synthetic
+from etruck_opt.scenarios import ScenarioSource, Setting
 from etruck_opt.sim.engine import Simulator
+from etruck_opt.sim.metrics import card_summary
 
 torch.set_num_threads(1)
 NET = synthetic(0)
@@ -120,8 +121,8 @@ def test_short_training_beats_the_random_policy(tmp_path):
     assert tr.state.step >= 3000
     seeds = list(range(500, 530))
     make = lambda s: tr.source.make(s, 0)  # noqa: E731
-    learned = summarize(evaluate_model(tr.model, make, seeds))
-    rand = summarize(evaluate_policy(load_policy("random", None, 0), make, seeds))
+    learned = card_summary(evaluate_model(tr.model, make, seeds))
+    rand = card_summary(evaluate_policy(load_policy("random", None, 0), make, seeds))
     assert learned["reward"] > rand["reward"] + 100
     assert (tmp_path / "tiny.csv").read_text().count("\n") >= 2
 
@@ -206,7 +207,6 @@ def test_corrupted_or_foreign_checkpoints_give_instance_errors(tmp_path):
 
 def test_sb3_baseline_through_the_cli_and_policy(tmp_path):
     from etruck_opt.cli import main
-    from etruck_opt.learn.policies import register_learned_policies
     from etruck_opt.policies import load_policy
     from etruck_opt.sim.runner import run_episode
 
@@ -215,7 +215,6 @@ def test_sb3_baseline_through_the_cli_and_policy(tmp_path):
                  "--test-scenarios", "2"]) == 0
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["method"] == "maskppo" and card["flat_layout"]["n_actions"] > 0
-    register_learned_policies()
     inst = generate_instance(NET, 2, 2, "sequential", 4, network_path="synthetic:0")
     pol = load_policy(f"maskppo:{out}", inst, 0)
     m = run_episode(Simulator(inst), pol, 4)
@@ -241,7 +240,6 @@ def test_maskable_ppo_trains_on_the_env_unmodified():
 
 def test_cli_train_then_simulate_with_the_policy(tmp_path, monkeypatch, capsys):
     from etruck_opt.cli import main
-    from etruck_opt.learn.policies import register_learned_policies
     from etruck_opt.policies import load_policy
     from etruck_opt.sim.runner import run_episode
 
@@ -252,7 +250,6 @@ def test_cli_train_then_simulate_with_the_policy(tmp_path, monkeypatch, capsys):
     card = json.loads(out.with_suffix(".json").read_text())
     ev = card["evaluation"]["per_setting"]["2T2S"]
     assert {"graphppo", "heuristic"} <= set(ev) and 0 <= ev["graphppo"]["success_pct"] <= 100
-    register_learned_policies()
     inst = generate_instance(NET, 2, 2, "sequential", 9, network_path="synthetic:0")
     sim = Simulator(inst)
     greedy = load_policy(f"graphppo:{out}", inst, 0)

@@ -6,15 +6,11 @@ import dataclasses
 import time
 
 import pytest
+from helpers import build, charger, follow_plan, instance_dict, line_network, random_instance, truck
 
 from etruck_opt.solvers import METHODS, solve_instance
-from etruck_opt.solvers import tsp
-from etruck_opt.solvers.heuristics import Problem, RouteCost, assign_routes
-from etruck_opt.solvers.register_heuristics import register
-from helpers import build, charger, instance_dict, line_network, random_instance, truck
-from helpers import follow_plan
+from etruck_opt.solvers.heuristics import Problem, RouteCost, assign_routes, ortools_orders, solve_routing, tsp
 
-register()
 METHOD_NAMES = ("nn2opt", "nn2opt+", "ortools", "construct")
 
 
@@ -26,7 +22,8 @@ def run_plan(inst, plan):
 def assert_executes_as_predicted(inst, plan):
     sim, follower = run_plan(inst, plan)
     m = sim.metrics()
-    assert all(sim.truck_metrics(i).success for i in range(sim.n_trucks)), [sim.truck_metrics(i) for i in range(sim.n_trucks)]
+    trucks = [sim.truck_metrics(i) for i in range(sim.n_trucks)]
+    assert all(t.success for t in trucks), trucks
     assert follower.deviations == 0
     pred = plan.predicted_totals()
     for key in ("routing_time_h", "charging_time_h", "waiting_time_h", "unloading_time_h", "total_time_h"):
@@ -142,8 +139,6 @@ def test_ortools_respects_time_limit():
     assert plan.status == "feasible", plan.reason
     assert plan.runtime_s <= 1.10 * limit
     assert wall <= 1.10 * limit
-    from etruck_opt.solvers.ortools_routing import solve_routing
-
     t0 = time.perf_counter()
     res = solve_routing(inst, 1.0)
     assert time.perf_counter() - t0 <= 1.10 * 1.0 + 0.2  # (model building included)
@@ -199,3 +194,21 @@ def test_problem_units_of_pool():
     inst = pool_of(random_instance(5, 1, 10, "flexible", noise=False), max_trucks=3)
     prob = Problem(inst)
     assert len(prob.pool_units) == 3 and all(u.pool for u in prob.units)
+
+
+def _orders(plan):
+    return {r.truck: [s.node for s in r.steps if s.kind == "unload"] for r in plan.routes}
+
+
+@pytest.mark.parametrize("pooled", (False, True))
+def test_ortools_orders_are_the_planners_orders(pooled, flexible_1t6s):
+    """The order layer alone gives the delivery orders that the "ortools" planner then charges."""
+    inst = pool_of(random_instance(5, 1, 10, "flexible", noise=False), max_duration_h=30.0) if pooled else flexible_1t6s
+    plan = solve_instance(inst, "ortools", time_limit=3.0)
+    found = ortools_orders(inst, time_limit=3.0)
+    assert plan.status == "feasible" and found.ok, (plan.reason, found.reason)
+    names = inst.network.nodes
+    orders = {u.veh.label: [names[c] for c in r] for u, r in zip(found.prob.units, found.routes) if r}
+    assert orders == _orders(plan)
+    assert dict(plan.info)["search_h"] == pytest.approx(found.info["search_h"])
+

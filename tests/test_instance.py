@@ -9,12 +9,27 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import (CALIFORNIA, INSTANCES, build, charger, instance_dict, line_network, shipped, truck,
-                     write_json)
+from helpers import (
+    CALIFORNIA,
+    INSTANCES,
+    build,
+    charger,
+    instance_dict,
+    line_network,
+    shipped,
+    truck,
+    write_json,
+)
 
 from etruck_opt.charging import ChargingCurve
-from etruck_opt.instance import (DecisionSettings, Instance, RewardWeights, instance_to_json, load_instance,
-                                 save_instance)
+from etruck_opt.instance import (
+    DecisionSettings,
+    Instance,
+    RewardWeights,
+    instance_to_json,
+    load_instance,
+    save_instance,
+)
 from etruck_opt.network import synthetic
 from etruck_opt.uncertainty import EnergyNoise, TravelNoise, Uncertainty, UnloadingNoise
 

@@ -9,7 +9,7 @@ from etruck_opt.charging import ChargingCurve
 from etruck_opt.errors import SolverError
 from etruck_opt.instance import instance_from_json
 from etruck_opt.solvers import solve_instance
-from etruck_opt.solvers.pwl import curve_pwl, max_energy_error_kwh
+from etruck_opt.solvers.core.pwl import curve_pwl, max_energy_error_kwh
 from helpers import follow_plan
 
 
@@ -271,23 +271,25 @@ def _line_instance():
 
 
 def test_min_charges_from_the_minimum_energy_tour():
-    from etruck_opt.solvers.milp_common import Ctx, Settings, _min_charges
-    from etruck_opt.solvers.milp_cuts import min_charges_tour, min_tour_energy
-    from etruck_opt.solvers.milp_flexible import flexible_spec
+    from etruck_opt.solvers.milp.context import Ctx
+    from etruck_opt.solvers.milp.types import Settings
+    from etruck_opt.solvers.milp.specs import min_charges
+    from etruck_opt.solvers.milp.cuts import min_charges_tour, min_tour_energy
+    from etruck_opt.solvers.milp.specs import flexible_spec
 
     inst = _line_instance()
     ctx = Ctx(inst, Settings())
     spec, _ = flexible_spec(ctx, 0)
     assert min_tour_energy(spec) == pytest.approx(200.0, abs=1e-6)
-    assert _min_charges(spec) == 0  # the stop-by-stop bound does not see it
+    assert min_charges(spec) == 0  # the stop-by-stop bound does not see it
     assert min_charges_tour(spec) == 1
 
 
 def test_separate_dfj_finds_subtours_of_an_lp_point():
     from types import SimpleNamespace
 
-    from etruck_opt.solvers.milp_common import Stop
-    from etruck_opt.solvers.milp_cuts import separate_dfj
+    from etruck_opt.solvers.milp.types import Stop
+    from etruck_opt.solvers.milp.cuts import separate_dfj
 
     stops = [Stop(0, "start")] + [Stop(i, "delivery") for i in range(1, 5)] + [Stop(0, "end")]
     spec = SimpleNamespace(terminal=5, stops=stops)
@@ -312,11 +314,15 @@ def test_large_flexible_truck_optimum_with_a_charge():
 def test_blocked_intervals_count_visits_without_charge():
     from types import SimpleNamespace
 
-    from etruck_opt.solvers.milp_ports import PORT_SEP, blocked_intervals
+    from etruck_opt.solvers.milp.ports import blocked_intervals
+    from etruck_opt.solvers.milp.types import PORT_SEP, PortVisit, TruckSolution
 
     ctx = SimpleNamespace(ports=[1, 2])
-    sols = {0: {"visits": [(0, 5.0, 5.0, None), (1, 1.0, 3.0, None)]},
-            1: {"visits": [(1, 2.0, 4.0, None)]}, 2: {"visits": []}}
+
+    def sol(t, *visits):
+        return TruckSolution(t, (), tuple(PortVisit(*v, (t, 0, 1)) for v in visits), 0.0)
+
+    sols = {0: sol(0, (0, 5.0, 5.0), (1, 1.0, 3.0)), 1: sol(1, (1, 2.0, 4.0)), 2: sol(2)}
     out = blocked_intervals(ctx, sols, 2)
     assert out[0] == [(5.0, 5.0 + PORT_SEP)]  # passing a 1-port charger holds it for an instant
     assert out[1] == [(2.0, 3.0)]  # both ports of charger 1 busy

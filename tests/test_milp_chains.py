@@ -11,10 +11,10 @@ from test_milp_setpart import route_segments
 
 
 def _pool(inst):
-    from etruck_opt.solvers.milp_setpart import _Curves, segment_pool
+    from etruck_opt.solvers.milp.setpart.pool import Curves, segment_pool
 
     ctx, spec, _ = _spec(inst)
-    return ctx, spec, segment_pool(ctx, spec), _Curves(ctx, spec)
+    return ctx, spec, segment_pool(ctx, spec), Curves(ctx, spec)
 
 
 def _brute_charge(E, rq, chargers, curves, b0, n=241):
@@ -35,7 +35,7 @@ def _brute_charge(E, rq, chargers, curves, b0, n=241):
 @pytest.mark.parametrize("seed", range(6))
 def test_charge_is_the_least_charging_time_of_a_chain(seed):
     """The candidate DP is never above a fine grid search, and within the grid's resolution of it."""
-    from etruck_opt.solvers.milp_chains import charge
+    from etruck_opt.solvers.milp.setpart.chains import charge
 
     _, spec, _, curves = _pool(_strip(3))
     rng = np.random.default_rng(seed)
@@ -59,7 +59,7 @@ def test_chain_dp_finds_the_relaxations_optimum():
     """With no pruning (room ∞) the chain DP's optimum is the least chain of the whole pool, which
     an independent value iteration over (served, place) states also gives; the enumeration below
     a target lists chains in order, each of its cost, the least being the optimum."""
-    from etruck_opt.solvers import milp_chains
+    from etruck_opt.solvers.milp.setpart import chains as milp_chains
 
     _, _, pool, _ = _pool(_cluster(5, 7, 210.0))
     n, nc = len(pool.dels), pool.nc
@@ -96,16 +96,16 @@ def _walk(ctx, spec, u, order, v, to_end, budget):
     """One ordering of a segment walked out: (driving hours, nominal energy, α-requirement) or None."""
     stops = spec.stops
     nodes = [u] + [stops[p].node for p in order] + [v]
-    t = sum(float(ctx.tau[a, b]) for a, b in zip(nodes, nodes[1:]))
-    en = sum(float(ctx.e[a, b]) for a, b in zip(nodes, nodes[1:]))
+    t = sum(float(ctx.time[a, b]) for a, b in zip(nodes, nodes[1:]))
+    en = sum(float(ctx.energy[a, b]) for a, b in zip(nodes, nodes[1:]))
     used, req = 0.0, 0.0
     for k, p in enumerate(order):
-        used += float(ctx.ehat[nodes[k], nodes[k + 1]])
+        used += float(ctx.energy_alpha[nodes[k], nodes[k + 1]])
         st = stops[p]
         last = k == len(order) - 1
         mask = st.mask_lb_last if (last and to_end and st.mask_lb_last is not None) else st.mask_lb
         req = max(req, used + mask)
-    used += float(ctx.ehat[nodes[-2], nodes[-1]])
+    used += float(ctx.energy_alpha[nodes[-2], nodes[-1]])
     req = max(req, used + (stops[spec.terminal].mask_lb if to_end else 0.0))
     return (t, en, req) if req <= budget + 1e-12 else None
 
@@ -113,7 +113,7 @@ def _walk(ctx, spec, u, order, v, to_end, budget):
 @pytest.mark.parametrize("src_is_start", [True, False])
 def test_segment_labels_are_the_pareto_orderings(src_is_start):
     """Every feasible ordering of a segment is dominated by a label, and every label is an ordering."""
-    from etruck_opt.solvers.milp_setpart import segment_labels
+    from etruck_opt.solvers.milp.setpart.labels import segment_labels
 
     ctx, spec, pool, _ = _pool(_cluster(5, 7, 210.0))
     pick = ((pool.src == 0) & (pool.snk == 1)) if src_is_start else ((pool.src == 1) & (pool.snk == pool.nc + 1))
@@ -121,9 +121,9 @@ def test_segment_labels_are_the_pareto_orderings(src_is_start):
     a, b, S = int(pool.src[k]), int(pool.snk[k]), int(pool.S[k])
     rows, orders = segment_labels(ctx, spec, pool, (a, b, S))
     members = [pool.dels[i] for i in range(len(pool.dels)) if (S >> i) & 1]
-    u = spec.stops[0].node if a == 0 else int(ctx.cn[a - 1])
+    u = spec.stops[0].node if a == 0 else int(ctx.charger_nodes[a - 1])
     to_end = b == pool.nc + 1
-    v = spec.stops[spec.terminal].node if to_end else int(ctx.cn[b - 1])
+    v = spec.stops[spec.terminal].node if to_end else int(ctx.charger_nodes[b - 1])
     budget = (spec.b0 if a == 0 else spec.cap) - spec.bmin
     walks = {perm: _walk(ctx, spec, u, perm, v, to_end, budget) for perm in itertools.permutations(members)}
     feasible = {k: w for k, w in walks.items() if w is not None}
@@ -135,7 +135,7 @@ def test_segment_labels_are_the_pareto_orderings(src_is_start):
 
 
 def test_exact_is_the_least_label_combination():
-    from etruck_opt.solvers.milp_chains import charge, exact
+    from etruck_opt.solvers.milp.setpart.chains import charge, exact
 
     _, spec, _, curves = _pool(_strip(3))
     rng = np.random.default_rng(4)
@@ -156,22 +156,23 @@ def test_exact_is_the_least_label_combination():
 
 
 def test_held_to_the_optimal_routes_chain_the_arc_model_finds_the_optimum():
-    """`_allowed` of the reference route's chain and `Model.solve_restricted`: the restricted arc
+    """`allowed_arcs` of the reference route's chain and `Model.solve_restricted`: the restricted arc
     model's optimum is the reference optimum; the chain's exact cost over Pareto orderings
     (driving + charging + the route's constant) is at most it and its coupled bound below that."""
-    from etruck_opt.solvers import milp_chains
-    from etruck_opt.solvers.milp_common import Model, Settings
-    from etruck_opt.solvers.milp_setpart import _allowed, segment_labels
+    from etruck_opt.solvers.milp.setpart import chains as milp_chains
+    from etruck_opt.solvers.milp.arc_model import Model
+    from etruck_opt.solvers.milp.types import Settings
+    from etruck_opt.solvers.milp.setpart.labels import allowed_arcs, segment_labels
 
     inst = _strip(3)
     ref = _reference(inst)
     ctx, spec, pool, curves = _pool(inst)
     segs = route_segments(inst, ref, ctx, spec, pool)
-    allowed = _allowed(spec, pool, segs)
+    allowed = allowed_arcs(spec, pool, segs)
     model = Model(ctx, [spec], [], Settings(mip_gap=1e-6))
     r = model.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()), 60.0)
-    assert r["status"] == "optimal"
-    assert r["objective"] == pytest.approx(ref.objective, rel=1e-6)
+    assert r.status == "optimal"
+    assert r.objective == pytest.approx(ref.objective, rel=1e-6)
     labs = [segment_labels(ctx, spec, pool, sg) for sg in segs]
     got, pick = milp_chains.exact([lab[0] for lab in labs], [sg[1] - 1 for sg in segs[:-1]], curves, spec.b0,
                                   math.inf)

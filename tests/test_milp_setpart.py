@@ -1,4 +1,4 @@
-"""The set-partitioning bound of a flexible truck (`solvers.milp_setpart`): a valid lower bound
+"""The set-partitioning bound of a flexible truck (`solvers.milp.setpart`): a valid lower bound
 of the arc model's optimum on far-charger instances (the references of test_milp_segments: the
 arc model alone, solved to optimality), tight enough to matter, and the integer master over the
 fixed pool proves the optimum."""
@@ -12,7 +12,7 @@ CASES = [(_cluster, (5, 7, 210.0)), (_cluster, (2, 7, 210.0)), (_cluster, (0, 9,
 
 @pytest.mark.parametrize("make,args", CASES)
 def test_lp_bound_is_valid_and_tight(make, args):
-    from etruck_opt.solvers.milp_setpart import setpart_bound
+    from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = make(*args)
     opt = _reference(inst).objective
@@ -28,7 +28,7 @@ def test_lp_bound_is_valid_and_tight(make, args):
 def test_integer_master_proves_the_optimum(make, args):
     """With the optimum as incumbent the fixed pool is small; its integer master's optimum is a
     bound that may not exceed the optimum (it is capped there) and closes the gap."""
-    from etruck_opt.solvers.milp_setpart import setpart_bound
+    from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = make(*args)
     opt = _reference(inst).objective
@@ -41,7 +41,7 @@ def test_integer_master_proves_the_optimum(make, args):
 def route_segments(inst, plan, ctx, spec, pool) -> list[tuple[int, int, int]]:
     """A plan's route cut at its charges: (source, sink, delivery bits) in the pool's numbering."""
     bit = {spec.stops[p].node: i for i, p in enumerate(pool.dels)}
-    ch = {int(c): k + 1 for k, c in enumerate(ctx.cn)}
+    ch = {int(c): k + 1 for k, c in enumerate(ctx.charger_nodes)}
     pieces, src, S = [], 0, 0
     for step in plan.routes[0].steps:
         v = inst.network.index[step.node]
@@ -57,7 +57,7 @@ def route_segments(inst, plan, ctx, spec, pool) -> list[tuple[int, int, int]]:
 def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
     """Cut the reference route at its charges: each piece is in the pool, and the pool's costs of
     the pieces sum to at most the route's objective (driving + charging + unloading)."""
-    from etruck_opt.solvers.milp_setpart import segment_pool
+    from etruck_opt.solvers.milp.setpart.pool import segment_pool
 
     inst = _strip(3)
     ref = _reference(inst)
@@ -76,9 +76,10 @@ def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
 
 
 def test_not_applicable_gives_no_bound():
-    from etruck_opt.solvers.milp_common import Ctx, Settings
-    from etruck_opt.solvers.milp_sequential import sequential_spec
-    from etruck_opt.solvers.milp_setpart import setpart_bound
+    from etruck_opt.solvers.milp.context import Ctx
+    from etruck_opt.solvers.milp.types import Settings
+    from etruck_opt.solvers.milp.specs import sequential_spec
+    from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = _cluster(5, 7, 210.0)
     ctx = Ctx(inst, Settings())
@@ -90,7 +91,8 @@ def test_not_applicable_gives_no_bound():
 def test_solve_uses_it_and_stays_optimal(monkeypatch):
     """Nine deliveries and ≥ 60 s: the driver runs the set-partitioning bound first; the plan is the
     optimum."""
-    from etruck_opt.solvers import milp_classes, solve_instance
+    from etruck_opt.solvers.milp import charge_classes as milp_classes
+    from etruck_opt.solvers import solve_instance
 
     calls = []
     real = milp_classes.setpart_bound
@@ -111,8 +113,8 @@ def test_solve_uses_it_and_stays_optimal(monkeypatch):
 
 def test_state_cap_gives_no_bound(monkeypatch):
     """Past the cap of DP states (all sources) the pool is not built and no bound is claimed."""
-    from etruck_opt.solvers import milp_setpart
-    from etruck_opt.solvers.milp_setpart import setpart_bound
+    from etruck_opt.solvers.milp.setpart import bound as milp_setpart
+    from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = _cluster(5, 7, 210.0)
     ctx, spec, _ = _spec(inst)
@@ -123,13 +125,14 @@ def test_state_cap_gives_no_bound(monkeypatch):
 
 
 def _structure(ctx, spec):
-    from etruck_opt.solvers.milp_common import Model, Settings
+    from etruck_opt.solvers.milp.arc_model import Model
+    from etruck_opt.solvers.milp.types import Settings
 
     model = Model(ctx, [spec], [], Settings(mip_gap=1e-6))
 
     def structure(allowed):
         r = model.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()), 30.0)
-        return r["bound"], r["objective"]
+        return r.bound, r.objective
 
     return structure
 
@@ -139,10 +142,9 @@ def test_chains_find_the_optimum_from_a_poor_incumbent(monkeypatch, label_cap):
     """From an incumbent 20 % above the optimum the chains below the target are solved (over
     their Pareto orderings, or with label_cap 0 in the arc model held to each chain) and their
     routes re-solved: the route found is the optimum and the bound proves it (valid, ≤ optimum)."""
-    from etruck_opt.solvers import milp_setpart
-    from etruck_opt.solvers.milp_setpart import setpart_bound
+    from etruck_opt.solvers.milp.setpart import labels, setpart_bound
 
-    monkeypatch.setattr(milp_setpart, "MAX_LABEL_DELIVERIES", label_cap)
+    monkeypatch.setattr(labels, "MAX_LABEL_DELIVERIES", label_cap)
     inst = _cluster(0, 9, 230.0)
     opt = _reference(inst).objective
     ctx, spec, _ = _spec(inst)
@@ -155,8 +157,8 @@ def test_chains_find_the_optimum_from_a_poor_incumbent(monkeypatch, label_cap):
 def test_state_cap_grows_with_the_time(monkeypatch):
     """The cap is the larger of MAX_STATES and STATES_PER_S × the bound's time: a pool over
     MAX_STATES is built when the time allows it."""
-    from etruck_opt.solvers import milp_setpart
-    from etruck_opt.solvers.milp_setpart import setpart_bound
+    from etruck_opt.solvers.milp.setpart import bound as milp_setpart
+    from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = _cluster(5, 7, 210.0)
     ctx, spec, _ = _spec(inst)

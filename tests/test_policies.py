@@ -1,7 +1,10 @@
 """Policies: the fleet heuristic beats random; loading by name and by path; bad specs are clear errors."""
 from __future__ import annotations
 
+import json
 import statistics
+import subprocess
+import sys
 
 import pytest
 from helpers import ROOT, build, charger, instance_dict, shipped, truck
@@ -48,6 +51,36 @@ def test_builtin_names():
     assert isinstance(load_policy("random", inst, 3), RandomFeasible)
     for p in (FleetHeuristic(), RandomFeasible(0)):
         assert isinstance(p, Policy)
+
+
+BUILTINS = {"heuristic", "heuristic+", "random", "nn2opt-tour", "milp", "milp-replan", "plan", "nn2opt", "nn2opt+",
+            "ortools", "construct", "graphppo", "maskppo", "ppo"}
+
+
+def test_policy_names_list_every_builtin_without_importing_them():
+    code = ("import json, sys; from etruck_opt.policies.registry import policy_names; "
+            "print(json.dumps([policy_names(), sorted(m for m in ('torch', 'pyomo', 'ortools', 'cvxpy') "
+            "if m in sys.modules), sorted(m for m in sys.modules if m.startswith('etruck_opt.'))]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    names, heavy, loaded = json.loads(out.stdout)
+    assert set(names) == BUILTINS
+    assert heavy == []
+    assert not [m for m in loaded if m.startswith(("etruck_opt.learn", "etruck_opt.solvers", "etruck_opt.sim"))]
+
+
+def test_every_builtin_factory_resolves():
+    from etruck_opt.policies.registry import POLICIES, policy_factory
+
+    for name in sorted(POLICIES):
+        assert callable(policy_factory(name)), name
+
+
+def test_register_policy_as_a_string(monkeypatch):
+    from etruck_opt.policies import registry
+
+    monkeypatch.setitem(registry.POLICIES, "my-random", "etruck_opt.policies.random_feasible:random_policy")
+    assert "my-random" in policy_names()
+    assert isinstance(load_policy("my-random", None, 2), RandomFeasible)
 
 
 def test_random_policy_seeded_per_episode():

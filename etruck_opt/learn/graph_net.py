@@ -33,14 +33,29 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from .graph_obs import (ACTION_FEATURES, CHARGER_FEATURES, DELIVERY_FEATURES, EDGE_FEATURES, GLOBAL_FEATURES, IN_SLOT,
-                        N_IN, N_OUT, OUT_SLOT, NODE_TYPES, RELATIONS, TRUCK_FEATURES, GraphBatch)
+from .graph_obs import (
+    ACTION_FEATURES,
+    CHARGER_FEATURES,
+    DELIVERY_FEATURES,
+    EDGE_FEATURES,
+    GLOBAL_FEATURES,
+    IN_SLOT,
+    N_IN,
+    N_OUT,
+    NODE_TYPES,
+    OUT_SLOT,
+    RELATIONS,
+    TRUCK_FEATURES,
+    GraphBatch,
+)
 
 FEATURES = {"truck": TRUCK_FEATURES, "delivery": DELIVERY_FEATURES, "charger": CHARGER_FEATURES}
 
 
 @dataclass(frozen=True)
 class NetConfig:
+    """Sizes of the graph actor-critic."""
+
     hidden: int = 48        # node embedding size H
     message: int = 16       # message size M (per-edge work scales with M, node work with H)
     layers: int = 2
@@ -48,6 +63,7 @@ class NetConfig:
     critic_hidden: int = 256
 
     def to_dict(self) -> dict:
+        """The sizes as a plain dict (stored in checkpoints)."""
         return asdict(self)
 
 
@@ -97,6 +113,8 @@ class HeteroLayer(nn.Module):
 
 
 class GraphActorCritic(nn.Module):
+    """Hetero message passing on the state graph, then the critic V(s) and one logit per feasible action."""
+
     def __init__(self, cfg: NetConfig = NetConfig()):
         super().__init__()
         self.cfg = cfg
@@ -150,6 +168,7 @@ def log_probs(logits: torch.Tensor) -> torch.Tensor:
 
 
 def entropy(logp: torch.Tensor) -> torch.Tensor:
+    """Entropy per graph of the masked distribution with log-probabilities `logp`."""
     p = logp.exp()
     return -(torch.where(p > 0, p * logp, torch.zeros_like(p))).sum(1)
 

@@ -94,6 +94,7 @@ class StateGraph:
         self.a_idx = a_idx    # int64 [A]: index among the nodes of that type
 
     def n(self, kind: str) -> int:
+        """Number of nodes of type `kind`."""
         return len(self.x[kind])
 
     def permuted(self, perms: dict[str, np.ndarray]) -> "StateGraph":
@@ -198,6 +199,7 @@ class GraphBuilder:
         return f
 
     def build(self) -> StateGraph:
+        """The StateGraph of the simulator's current decision."""
         sim, st = self.sim, self.st
         i_act = sim.active
         status = np.asarray(sim.status, dtype=np.int64)
@@ -503,7 +505,8 @@ def collate(graphs: list[StateGraph]) -> GraphBatch:
         a_tgt[rows, colsx] = tg
         a_mask[rows, colsx] = True
         actions[rows, colsx] = np.concatenate([g.actions for g in graphs])
-    return GraphBatch(x, gid, cnt, edges, active, glob, torch.from_numpy(a_feat), torch.from_numpy(a_tgt), torch.from_numpy(a_mask),
+    return GraphBatch(x, gid, cnt, edges, active, glob, torch.from_numpy(a_feat), torch.from_numpy(a_tgt),
+                      torch.from_numpy(a_mask),
                       torch.from_numpy(actions), B)
 
 
@@ -516,20 +519,17 @@ def _collate_one(g: StateGraph) -> GraphBatch:
     for r, (_, _, d) in enumerate(RELATIONS):
         src, dst, feat = g.edges[r]
         inv, k = _fan_in(dst, g.x[d].shape[0])
-        edges.append((torch.from_numpy(np.asarray(src, dtype=np.int64)), torch.from_numpy(np.asarray(dst, dtype=np.int64)),
+        edges.append((torch.from_numpy(np.asarray(src, dtype=np.int64)),
+                      torch.from_numpy(np.asarray(dst, dtype=np.int64)),
                       torch.from_numpy(np.clip(feat, -CLIP, CLIP)), torch.from_numpy(inv), k))
     A = len(g.actions)
     nd, nc = g.x["delivery"].shape[0], g.x["charger"].shape[0]
     tg = np.where(g.a_type == 1, g.a_idx, np.where(g.a_type == 2, nd + g.a_idx, nd + nc))
     if A == 0:
-        a_feat, tg, mask, acts = np.zeros((1, ACTION_FEATURES), np.float32), np.array([nd + nc]), np.zeros(1, bool), np.array([-1])
+        a_feat, tg = np.zeros((1, ACTION_FEATURES), np.float32), np.array([nd + nc])
+        mask, acts = np.zeros(1, bool), np.array([-1])
     else:
         a_feat, mask, acts = np.clip(g.a_feat, -CLIP, CLIP), np.ones(A, dtype=bool), g.actions
     return GraphBatch(x, gid, cnt, edges, torch.tensor([g.active]), torch.from_numpy(g.glob[None]),
                       torch.from_numpy(a_feat[None]), torch.from_numpy(tg[None].astype(np.int64)),
                       torch.from_numpy(mask[None]), torch.from_numpy(acts[None].astype(np.int64)), 1)
-
-
-def build_graph(sim: Simulator) -> StateGraph:
-    """The graph of `sim`'s current decision (one-off; keep a GraphBuilder for repeated use)."""
-    return GraphBuilder(sim).build()

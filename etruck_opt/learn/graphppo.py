@@ -31,10 +31,10 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from ..generate import generate_instance
 from ..instance import Instance
-from ..network import resolve_network
+from ..scenarios import ScenarioSource, Setting
 from ..sim.engine import FAILED, Simulator
+from ..sim.metrics import card_summary
 from .checkpoint import load_checkpoint, load_state, save_checkpoint
 from .graph_net import GraphActorCritic, NetConfig, choose, entropy, log_probs
 from .graph_obs import GRAPH_LAYOUT, GraphBuilder, collate
@@ -43,57 +43,10 @@ TRAIN_SEED_BASE = 1_000_000_000
 VALID_SEED_BASE = 100_000_000
 
 
-@dataclass(frozen=True)
-class Setting:
-    trucks: int
-    stops: int
-    mode: str = "sequential"
-
-    @property
-    def name(self) -> str:
-        return f"{self.trucks}T{self.stops}S"
-
-    @staticmethod
-    def parse(text: str, mode: str | None = None) -> "Setting":
-        """'10T3S' → sequential; one truck with ≥ 10 stops → flexible (the 1T20S benchmark)."""
-        from ..generate import parse_setting
-
-        t, s = parse_setting(text)
-        return Setting(t, s, mode or ("flexible" if t == 1 and s >= 10 else "sequential"))
-
-
-class ScenarioSource:
-    """seed, setting → Instance on one network (instances drawn by the paper's generator)."""
-
-    def __init__(self, network: str, settings: list[Setting]):
-        if not settings:
-            raise ValueError("give at least one setting")
-        self.network_spec = network
-        self.net, self.ref = resolve_network(network)
-        self.settings = list(settings)
-
-    def make(self, seed: int, k: int = 0) -> Instance:
-        s = self.settings[k]
-        return generate_instance(self.net, s.trucks, s.stops, s.mode, seed, network_path=self.ref)
-
-    @property
-    def network_name(self) -> str:
-        return network_name(self.ref)
-
-
-def network_name(ref: str | None) -> str:
-    """'synthetic:0' stays; a directory or file becomes its base name ('california')."""
-    if not ref:
-        return "embedded"
-    if ref.startswith("synthetic"):
-        return ref if ":" in ref else "synthetic:0"
-    if Path(ref).name == "synthetic_network.json":  # the shipped file is synthetic_network(0) saved
-        return "synthetic:0"
-    return Path(ref).stem.lower()
-
-
 @dataclass
 class PPOConfig:
+    """PPO hyper-parameters, rollout sizes, credit assignment and the validation schedule."""
+
     n_envs: int = 64
     n_steps: int = 64            # decisions per environment per rollout (at least; episodes are finished)
     epochs: int = 3
@@ -113,6 +66,8 @@ class PPOConfig:
 
 @dataclass
 class TrainState:
+    """Progress of a training run (saved in the checkpoint, so that it can resume)."""
+
     step: int = 0
     episodes: int = 0
     updates: int = 0
@@ -143,7 +98,8 @@ class _Env:
         self.builder = GraphBuilder(self.sim)
         sim = self.sim
         self.w = (sim.w_del, sim.w_time, sim.w_fail)
-        self.open: dict[int, tuple[int, float]] = {}  # truck → (buffer index of its last decision, its cum. reward then)
+        # truck → (buffer index of its last decision, its cumulative reward then)
+        self.open: dict[int, tuple[int, float]] = {}
         self.prev = -1
 
     def truck_return(self, i: int) -> float:
@@ -225,24 +181,6 @@ def evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], see
     return out
 
 
-def summarize(metrics: list) -> dict:
-    """Mean (and std) of reward, success %, total time over episodes."""
-    rew = [m.reward for m in metrics]
-    return {
-        "scenarios": len(metrics),
-        "reward": statistics.fmean(rew), "reward_std": statistics.pstdev(rew) if len(rew) > 1 else 0.0,
-        "success_pct": 100.0 * statistics.fmean(float(m.success) for m in metrics),
-        "total_time_h": statistics.fmean(m.total_time_h for m in metrics),
-        "charging_time_h": statistics.fmean(m.charging_time_h for m in metrics),
-        "waiting_time_h": statistics.fmean(m.waiting_time_h for m in metrics),
-        "deliveries": statistics.fmean(m.deliveries for m in metrics),
-        "failures": statistics.fmean(m.failures for m in metrics),
-        "exec_time_s": statistics.fmean(m.exec_time_s for m in metrics),
-        # decisions where an unmasked policy chose an infeasible action and was overridden
-        "plan_deviations": statistics.fmean(m.plan_deviations for m in metrics),
-    }
-
-
 def evaluate_policy(policy: Any, make: Callable[[int], Instance], seeds: list[int]) -> list:
     """Any Policy object (heuristic, SB3 wrappers) through the standard runner."""
     from ..sim.runner import run_episode
@@ -284,6 +222,7 @@ class GraphPPOTrainer:
 
     # -------------------------------------------------------------- persistence
     def payload(self) -> dict:
+        """Everything a checkpoint holds: weights (current and best), optimiser, configs, RNG states."""
         return {
             "method": "graphppo", "layout": dict(GRAPH_LAYOUT), "net": self.model.cfg.to_dict(),
             "model": self.model.state_dict(),
@@ -295,9 +234,11 @@ class GraphPPOTrainer:
         }
 
     def save(self, card_extra: dict | None = None) -> None:
+        """Write the checkpoint and its card (`card_extra` added to the card)."""
         save_checkpoint(self.out, self.payload(), self.card(card_extra))
 
     def card(self, extra: dict | None = None) -> dict:
+        """The model card: what was trained on which settings, for how long, with which sizes."""
         st = self.state
         settings = self.source.settings
         card = {
@@ -318,6 +259,7 @@ class GraphPPOTrainer:
     @classmethod
     def resume(cls, path: str | os.PathLike, quiet: bool = False, log: str | os.PathLike | None = None,
                network: str | None = None) -> "GraphPPOTrainer":
+        """Continue training from a checkpoint (`network` replaces the stored network reference)."""
         data = load_checkpoint(path, method="graphppo", layout=dict(GRAPH_LAYOUT))
         tr = data.get("train")
         if not isinstance(tr, dict) or "optimizer" not in data:
@@ -454,12 +396,12 @@ class GraphPPOTrainer:
         scores, succ, tt, hscores = [], [], [], []
         for k, s in enumerate(self.source.settings):
             make = (lambda kk: (lambda seed: self.source.make(seed, kk)))(k)
-            m = summarize(evaluate_model(self.model, make, seeds))
+            m = card_summary(evaluate_model(self.model, make, seeds))
             entry = {"graphppo": m}
             if with_baseline:
                 key = (k, base, n)
                 if key not in self._baseline:
-                    self._baseline[key] = summarize(evaluate_policy(load_policy(baseline), make, seeds))
+                    self._baseline[key] = card_summary(evaluate_policy(load_policy(baseline), make, seeds))
                 entry[baseline] = self._baseline[key]
                 hscores.append(entry[baseline]["reward"] / max(s.trucks * s.stops, 1))
             res["per_setting"][s.name] = entry
@@ -475,6 +417,7 @@ class GraphPPOTrainer:
 
     # -------------------------------------------------------------- main loop
     def train(self, total_steps: int) -> TrainState:
+        """Train until `total_steps` environment steps, validating and checkpointing on the way."""
         torch.set_num_threads(1)
         cfg, st = self.cfg, self.state
         from tqdm import tqdm

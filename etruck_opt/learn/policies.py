@@ -21,13 +21,14 @@ from typing import Any
 from ..errors import InstanceError
 from ..policies.base import Decision
 
-# torch, numpy and the networks are imported where they are used, so that registering these
-# policies (done for every `etruck` command) costs nothing until one is asked for.
+# torch, numpy and the networks are imported where they are used, so that importing this module
+# costs nothing until a policy is built.
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 
 
 def models_dir() -> Path:
+    """Where the shipped checkpoints are: $ETRUCK_MODELS, else models/ of the repository."""
     return Path(os.environ.get("ETRUCK_MODELS", MODELS_DIR))
 
 
@@ -51,7 +52,7 @@ def instance_key(inst: Any) -> dict | None:
     """What a card is matched on: network name, order mode, fleet size, stops per truck."""
     if inst is None:
         return None
-    from .graphppo import network_name
+    from ..scenarios import network_name
 
     return {"network": network_name(inst.network_path), "mode": inst.trucks[0].order if inst.trucks else "sequential",
             "trucks": len(inst.trucks), "stops": inst.max_stops}
@@ -71,8 +72,9 @@ def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, st
             continue
         cands.append((p, card))
     if not cands:
-        raise InstanceError("--policy", method, f"no shipped {method} checkpoint in {models_dir()} fits; "
-                                                f"train one with `etruck train --method {method}` or give {method}:PATH")
+        raise InstanceError("--policy", method,
+                            f"no shipped {method} checkpoint in {models_dir()} fits; "
+                            f"train one with `etruck train --method {method}` or give {method}:PATH")
     key = instance_key(inst)
 
     def rank(pc: tuple[Path, dict]) -> tuple:
@@ -101,7 +103,7 @@ def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, st
 
 def _one_thread(torch: Any) -> None:
     """Inference works on tiny tensors, one decision at a time: intra-op threads only add
-    synchronisation (on a loaded machine index_add_ with 2 threads took 9 ms instead of 20 µs)."""
+    synchronisation."""
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
 
@@ -163,6 +165,7 @@ class GraphPPOPolicy:
 
 
 def load_graphppo(path: str | os.PathLike, greedy: bool = True, seed: int = 0) -> GraphPPOPolicy:
+    """The GraphPPO policy of the checkpoint at `path`."""
     from .graphppo import load_model
 
     model, _ = load_model(path)
@@ -236,6 +239,7 @@ class SB3Policy:
 
 
 def load_sb3(method: str, path: str | os.PathLike, greedy: bool = True, seed: int = 0) -> SB3Policy:
+    """The PPO / MaskablePPO policy (`method`) of the checkpoint at `path`."""
     from .checkpoint import load_checkpoint
     from .sb3_baselines import build_net
 
@@ -247,37 +251,43 @@ def load_sb3(method: str, path: str | os.PathLike, greedy: bool = True, seed: in
     return SB3Policy(method, net, data["layout"], greedy, seed, str(path))
 
 
-# ------------------------------------------------------------------------------------ registry
+# ------------------------------------------------------------------------------------ factories
 
 _SAID: set[str] = set()
 
 
-def _factory(method: str):
-    def make(instance: Any, arg: str | None, seed: int):
-        path, greedy = parse_arg(arg)
-        if path is None:
-            compatible = None
-            if method != "graphppo" and instance is not None:
-                from .sb3_baselines import flat_layout_of_instance
+def load_learned(method: str, instance: Any, arg: str | None, seed: int) -> GraphPPOPolicy | SB3Policy:
+    """The `method` policy of the checkpoint named in `arg`, else of the shipped one that fits
+    `instance` best (the choice is printed on stderr once per process)."""
+    path, greedy = parse_arg(arg)
+    if path is None:
+        compatible = None
+        if method != "graphppo" and instance is not None:
+            from .sb3_baselines import flat_layout_of_instance
 
-                want = flat_layout_of_instance(instance)
-                compatible = lambda card: card.get("flat_layout") == want  # noqa: E731
-            p, why = choose_checkpoint(method, instance, compatible)
-            line = f"{method}: using {p} ({why})"
-            if line not in _SAID:  # once per process (an evaluation loads the policy per scenario)
-                _SAID.add(line)
-                sys.stderr.write(line + "\n")
-            path = str(p)
-        if method == "graphppo":
-            return load_graphppo(path, greedy, seed)
-        return load_sb3(method, path, greedy, seed)
-
-    return make
+            want = flat_layout_of_instance(instance)
+            compatible = lambda card: card.get("flat_layout") == want  # noqa: E731
+        p, why = choose_checkpoint(method, instance, compatible)
+        line = f"{method}: using {p} ({why})"
+        if line not in _SAID:  # once per process (an evaluation loads the policy per scenario)
+            _SAID.add(line)
+            sys.stderr.write(line + "\n")
+        path = str(p)
+    if method == "graphppo":
+        return load_graphppo(path, greedy, seed)
+    return load_sb3(method, path, greedy, seed)
 
 
-def register_learned_policies() -> None:
-    """Register graphppo / maskppo / ppo with the policy registry (`--policy NAME[:ARG]`)."""
-    from ..policies.registry import register_policy
+def graphppo_policy(instance: Any, arg: str | None, seed: int) -> GraphPPOPolicy:
+    """Policy 'graphppo[:PATH][,sample]'."""
+    return load_learned("graphppo", instance, arg, seed)
 
-    for m in ("graphppo", "maskppo", "ppo"):
-        register_policy(m, _factory(m))
+
+def maskppo_policy(instance: Any, arg: str | None, seed: int) -> SB3Policy:
+    """Policy 'maskppo[:PATH][,sample]' (MaskablePPO)."""
+    return load_learned("maskppo", instance, arg, seed)
+
+
+def ppo_policy(instance: Any, arg: str | None, seed: int) -> SB3Policy:
+    """Policy 'ppo[:PATH][,sample]' (PPO without masking)."""
+    return load_learned("ppo", instance, arg, seed)

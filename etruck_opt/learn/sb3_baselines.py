@@ -35,6 +35,7 @@ def flat_layout(sim: Any) -> dict:
 
 
 def flat_layout_of_instance(inst: Any) -> dict:
+    """The flat observation's layout for an instance, without building a simulator."""
     from ..sim.actions import ActionSpace
     from ..sim.observation import FLEET_FEATURES, TRUCK_FEATURES
 
@@ -141,5 +142,6 @@ def train_sb3(method: str, source: Any, steps: int, seed: int, out: str | os.Pat
     save_checkpoint(out, {"method": method, "layout": layout, "model": model.policy.state_dict(),
                           "optimizer": model.policy.optimizer.state_dict(), "train": train})
     if not quiet:
-        sys.stderr.write(f"{method}: {total} steps in {wall:.0f} s ({(total - done) / max(wall - wall0, 1e-9):.0f} steps/s)\n")
+        rate = (total - done) / max(wall - wall0, 1e-9)
+        sys.stderr.write(f"{method}: {total} steps in {wall:.0f} s ({rate:.0f} steps/s)\n")
     return {**train, "layout": layout}

@@ -18,6 +18,9 @@ ASSUMED_KW = 42.5
 
 
 class FleetHeuristic:
+    """The paper's fleet heuristic; `conservative` (heuristic+) keeps α-safe energies above the
+    battery minimum."""
+
     def __init__(self, conservative: bool = False) -> None:
         self.conservative = conservative
         self.name = "heuristic+" if conservative else "heuristic"
@@ -72,3 +75,13 @@ class FleetHeuristic:
         if best is not None:
             return best
         return goal if goal in acts else acts[0]
+
+
+def heuristic_policy(instance: Any, arg: str | None, seed: int) -> FleetHeuristic:
+    """The paper's fleet heuristic (policy 'heuristic')."""
+    return FleetHeuristic()
+
+
+def conservative_heuristic_policy(instance: Any, arg: str | None, seed: int) -> FleetHeuristic:
+    """The α-conservative fleet heuristic (policy 'heuristic+')."""
+    return FleetHeuristic(conservative=True)

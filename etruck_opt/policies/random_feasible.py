@@ -8,6 +8,8 @@ from .base import Decision
 
 
 class RandomFeasible:
+    """Picks a feasible action uniformly at random, seeded by its seed and the episode's."""
+
     name = "random"
 
     def __init__(self, seed: int = 0):
@@ -20,3 +22,8 @@ class RandomFeasible:
     def act(self, decision: Decision) -> int:
         acts = decision.actions
         return acts[self.rng.randrange(len(acts))]
+
+
+def random_policy(instance: Any, arg: str | None, seed: int) -> RandomFeasible:
+    """A uniformly random feasible policy with this seed (policy 'random')."""
+    return RandomFeasible(seed)

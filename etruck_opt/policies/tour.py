@@ -10,11 +10,13 @@ from __future__ import annotations
 from typing import Any
 
 from ..sim.actions import CHARGE, NAV_CHARGER
-from ..solvers.tsp import nn_2opt
+from ..solvers.heuristics.tsp import nn_2opt
 from .base import Decision
 
 
 class TourHeuristic:
+    """Follows a nearest-neighbour + 2-opt tour per flexible truck, charging only when needed."""
+
     name = "nn2opt-tour"
 
     def __init__(self) -> None:
@@ -51,6 +53,11 @@ class TourHeuristic:
         if chargers and nxt >= 0:
             return min(chargers, key=lambda a: (sim.en[sim.charger_node[a]][nxt], a))
         return acts[0]
+
+
+def tour_policy(instance: Any, arg: str | None, seed: int) -> TourHeuristic:
+    """The 1T20S tour heuristic (policy 'nn2opt-tour')."""
+    return TourHeuristic()
 
 
 def _can_continue(sim: Any, i: int, v: int, energy: float) -> bool:

@@ -2,10 +2,18 @@
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import asdict, dataclass
+from typing import Any, Mapping, Sequence
 
 METRICS = ("reward", "success", "soc_at_finish", "deliveries", "charging_sessions", "charging_time_h",
            "waiting_time_h", "routing_time_h", "unloading_time_h", "total_time_h", "exec_time_s")
+# what `summarize` reports by default (the table and JSON of `etruck simulate`)
+SUMMARY_METRICS = (*METRICS, "failures", "steps", "plan_deviations")
+# the metrics whose mean a model card lists beside reward and success; plan_deviations counts the
+# decisions where an unmasked policy chose an infeasible action and was overridden
+CARD_METRICS = ("total_time_h", "charging_time_h", "waiting_time_h", "deliveries", "failures", "exec_time_s",
+                "plan_deviations")
 
 
 @dataclass(frozen=True)
@@ -74,3 +82,30 @@ class EpisodeMetrics:
         d.pop("trucks")
         d["success"] = float(d["success"])
         return d
+
+
+@dataclass(frozen=True)
+class Spread:
+    """Mean and population standard deviation of one metric over episodes."""
+
+    mean: float
+    std: float
+
+
+def summarize(episodes: Sequence[EpisodeMetrics | Mapping[str, Any]],
+              names: Sequence[str] = SUMMARY_METRICS) -> dict[str, Spread]:
+    """Mean and population std (0 for one episode) of each metric in `names`, over episodes given as
+    EpisodeMetrics or as rows holding those names (e.g. `EpisodeMetrics.row()`)."""
+    out = {}
+    for name in names:
+        vals = [float(e[name] if isinstance(e, Mapping) else getattr(e, name)) for e in episodes]
+        out[name] = Spread(statistics.fmean(vals), statistics.pstdev(vals) if len(vals) > 1 else 0.0)
+    return out
+
+
+def card_summary(episodes: Sequence[EpisodeMetrics]) -> dict[str, float]:
+    """A policy's figures in a model card (JSON): scenarios, mean reward and its std, success %, and
+    the mean of every CARD_METRICS metric; the statistics are those of `summarize`."""
+    s = summarize(episodes, ("reward", "success", *CARD_METRICS))
+    return {"scenarios": len(episodes), "reward": s["reward"].mean, "reward_std": s["reward"].std,
+            "success_pct": 100.0 * s["success"].mean, **{name: s[name].mean for name in CARD_METRICS}}

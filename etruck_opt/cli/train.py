@@ -1,0 +1,148 @@
+"""`etruck train`: train GraphPPO (or the PPO / MaskPPO baselines) and write a checkpoint + card.
+
+    etruck train --method graphppo --setting 10T3S [--network DIR] --steps N --seed K -o models/NAME.pt
+                 [--resume] [--settings 1T3S,10T3S,...]
+
+After training, the shipped weights (GraphPPO: the best on the validation seeds) are evaluated on
+`--test-scenarios` held-out scenarios (seeds 0..n−1, as `etruck simulate --seed 0`) beside the
+fleet heuristic, and the figures go into the JSON card next to the checkpoint.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..errors import InstanceError
+
+if TYPE_CHECKING:
+    from ..learn.held_out import HeldOutEvaluation
+    from ..scenarios import Setting
+
+
+def register(sub) -> None:
+    """Add the `train` verb."""
+    p = sub.add_parser("train", help="train a learned policy: graphppo | ppo | maskppo")
+    p.add_argument("--method", choices=["graphppo", "ppo", "maskppo"], default="graphppo")
+    p.add_argument("--setting", help="NTSS, e.g. 10T3S (1T20S implies flexible order)")
+    p.add_argument("--settings", help="several settings, comma-separated: one mixed policy (graphppo)")
+    p.add_argument("--mode", choices=["sequential", "flexible"], help="override the order mode")
+    p.add_argument("--network", default="synthetic", help="synthetic[:SEED] | DIR (California format) | FILE")
+    p.add_argument("--steps", type=int, required=True, help="total environment steps (decisions)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True, help="checkpoint path, e.g. models/graphppo-10T3S.pt")
+    p.add_argument("--resume", action="store_true", help="continue the checkpoint at -o up to --steps")
+    p.add_argument("--log", help="CSV of the training curve (default: beside the checkpoint)")
+    p.add_argument("--test-scenarios", type=int, default=100, help="held-out scenarios for the card (0: none)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    g = p.add_argument_group("graphppo")
+    g.add_argument("--envs", type=int, help="environments stepped together (default 64)")
+    g.add_argument("--rollout", type=int, help="decisions per environment per rollout (default 64)")
+    g.add_argument("--epochs", type=int)
+    g.add_argument("--minibatch", type=int)
+    g.add_argument("--lr", type=float)
+    g.add_argument("--gamma", type=float)
+    g.add_argument("--ent-coef", type=float)
+    g.add_argument("--credit", choices=["truck", "fleet"],
+                   help="per-truck decision chains (default) or the paper's fleet reward")
+    g.add_argument("--hidden", type=int)
+    g.add_argument("--layers", type=int)
+    g.add_argument("--eval-every", type=int, help="steps between validations / checkpoints")
+    g.add_argument("--eval-scenarios", type=int, help="validation scenarios per setting")
+    p.set_defaults(run=run)
+
+
+def _settings(args: argparse.Namespace) -> list[Setting]:
+    from ..scenarios import Setting
+
+    texts = [s for s in (args.settings or "").split(",") if s.strip()] or ([args.setting] if args.setting else [])
+    if not texts:
+        raise InstanceError("--setting", "setting", "give --setting NTSS or --settings A,B,...")
+    return [Setting.parse(t, args.mode) for t in texts]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train, evaluate on the held-out scenarios, write the checkpoint and its card."""
+    import torch
+
+    if args.steps < 1:
+        raise InstanceError("--steps", "steps", "must be ≥ 1")
+    torch.set_num_threads(max(1, args.threads))
+    out = Path(args.output)
+    if args.method == "graphppo":
+        card_eval = _train_graphppo(args, out)
+    else:
+        card_eval = _train_sb3(args, out)
+    if card_eval is not None:
+        _print_eval(card_eval)
+    return 0
+
+
+def _train_graphppo(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | None:
+    from dataclasses import replace
+
+    from ..learn.graph_net import NetConfig
+    from ..learn.graphppo import GraphPPOTrainer, PPOConfig
+    from ..learn.held_out import evaluate_held_out
+    from ..scenarios import ScenarioSource
+
+    if args.resume and out.exists():
+        tr = GraphPPOTrainer.resume(out, quiet=args.quiet, log=args.log)
+    else:
+        source = ScenarioSource(args.network, _settings(args))
+        cfg = PPOConfig()
+        over = {"n_envs": args.envs, "n_steps": args.rollout, "epochs": args.epochs, "minibatch": args.minibatch,
+                "lr": args.lr, "gamma": args.gamma, "ent_coef": args.ent_coef, "credit": args.credit,
+                "eval_every": args.eval_every, "eval_scenarios": args.eval_scenarios}
+        cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
+        net = NetConfig()
+        net = replace(net, **{k: v for k, v in {"hidden": args.hidden, "layers": args.layers}.items() if v is not None})
+        tr = GraphPPOTrainer(source, args.seed, cfg, net, out, args.log, args.quiet)
+    tr.train(args.steps)
+    model_state = {k: v.clone() for k, v in tr.model.state_dict().items()}
+    tr.use_best()
+    ev = None
+    if args.test_scenarios > 0:
+        ev = evaluate_held_out("graphppo", tr.model, tr.source, args.test_scenarios)
+    tr.model.load_state_dict(model_state)  # the checkpoint keeps the latest weights for resuming
+    tr.save({"evaluation": ev.to_dict()} if ev is not None else None)
+    return ev
+
+
+def _train_sb3(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | None:
+    from ..learn.checkpoint import load_checkpoint, read_card, save_checkpoint
+    from ..learn.held_out import evaluate_held_out
+    from ..learn.policies import load_sb3
+    from ..learn.sb3_baselines import train_sb3
+    from ..scenarios import ScenarioSource
+
+    source = ScenarioSource(args.network, _settings(args))
+    info = train_sb3(args.method, source, args.steps, args.seed, out, args.resume, args.log, args.quiet)
+    ev = None
+    if args.test_scenarios > 0:
+        ev = evaluate_held_out(args.method, load_sb3(args.method, out), source, args.test_scenarios)
+    s = source.settings[0]
+    card = {"method": args.method, "file": out.name, "setting": s.name, "settings": [s.name], "mode": [s.mode],
+            "trucks": [s.trucks], "stops": [s.stops], "general": False, "network": source.network_name,
+            "steps": info["steps"], "seed": args.seed, "wall_time_s": round(info["wall_s"], 1),
+            "layout": info["layout"]["version"], "flat_layout": info["layout"], "hyperparameters": "SB3 defaults"}
+    if ev is not None:
+        card["evaluation"] = ev.to_dict()
+    elif read_card(out):
+        card["evaluation"] = read_card(out).get("evaluation", {})
+    data = load_checkpoint(out, method=args.method)
+    save_checkpoint(out, {k: v for k, v in data.items() if k not in ("format", "version")}, card)
+    return ev
+
+
+def _print_eval(ev: HeldOutEvaluation) -> None:
+    w = sys.stderr.write
+    w(f"test evaluation on {ev.scenarios} held-out scenarios (seeds {ev.seeds}):\n")
+    w(f"{'setting':>8} {'policy':>10} {'reward':>16} {'success %':>9} {'total time h':>12}\n")
+    for name, d in ev.per_setting.items():
+        for pol in d:
+            m = d[pol]
+            w(f"{name:>8} {pol:>10} {m['reward']:>9.1f} ± {m['reward_std']:<6.1f}{m['success_pct']:>8.1f} "
+              f"{m['total_time_h']:>12.1f}\n")

@@ -1,0 +1,92 @@
+"""Planners as policies: solve the instance with a planner, then follow the plan (open loop).
+
+  milp          the MILP (port-aware by default); options as key=value pairs after 'milp:', e.g.
+                'milp:port_capacity=0,time_limit=30', 'milp:noports' (= port_capacity=0),
+                mode=flexible|sequential, discrete=1, k=1
+  nn2opt, nn2opt+, ortools, construct
+                that planner; 'ortools:time_limit=10'
+  plan          follow a saved plan: 'plan:PATH.json'
+
+Planners are reached only through `etruck_opt.solvers.solve_instance`.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from ..errors import InstanceError
+from ..plan import Plan, PlanFollower
+from ..solvers import solve_instance
+from .spec import parse_options, truthy
+
+PLANNER_TIME_LIMIT_S = 10.0
+
+
+def milp_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Solve with the MILP, options from `arg`, and follow its plan; named 'milp' or 'milp-noports'."""
+    if instance is None:
+        raise InstanceError("--policy", "policy", "the milp policy needs the instance to plan")
+    opts = parse_options(arg)
+    port = not truthy(opts.pop("noports", "0")) and truthy(opts.pop("port_capacity", "1"))
+    kw = dict(mode=opts.pop("mode", None), time_limit=float(opts.pop("time_limit", 60.0)),
+              mip_gap=float(opts.pop("mip_gap", 1e-4)), threads=int(opts.pop("threads", 1)),
+              seed=int(opts.pop("seed", seed)), verbose=truthy(opts.pop("verbose", "0")), port_capacity=port,
+              discrete=truthy(opts.pop("discrete", "0")),
+              max_chargers_per_leg=int(opts.pop("k", opts.pop("max_chargers_per_leg", 2))))
+    if opts:
+        raise InstanceError("--policy", "policy", f"unknown milp option(s): {', '.join(sorted(opts))}")
+    follower = PlanFollower(solve_instance(instance, "milp", **kw))
+    follower.name = "milp" if port else "milp-noports"
+    return follower
+
+
+def plan_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Follow the plan saved at `arg` (a plan JSON file)."""
+    if not arg:
+        raise InstanceError("--policy", "policy", "give the plan file as plan:PATH.json")
+    return PlanFollower(Plan.load(arg))
+
+
+def planner_time_limit(method: str, arg: str | None) -> float:
+    """The only option of the heuristic planners, 'time_limit=SECONDS' (default 10)."""
+    time_limit = PLANNER_TIME_LIMIT_S
+    for part in (arg or "").split(","):
+        key, _, value = part.partition("=")
+        if not key:
+            continue
+        if key != "time_limit":
+            raise InstanceError("--policy", "policy", f"unknown {method} option {key!r} (known: time_limit)")
+        try:
+            time_limit = float(value)
+        except ValueError:
+            raise InstanceError("--policy", "policy", f"time_limit={value!r} is not a number") from None
+    return time_limit
+
+
+def follow_planner(method: str, instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Solve `instance` with the planner `method` and follow its plan; the policy is named `method`."""
+    if instance is None:
+        raise InstanceError("--policy", "policy", f"the {method} policy needs the instance to plan")
+    time_limit = planner_time_limit(method, arg)
+    follower = PlanFollower(solve_instance(instance, method, time_limit=time_limit, seed=seed))
+    follower.name = method
+    return follower
+
+
+def nn2opt_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Plan with nearest neighbour + 2-opt, then follow."""
+    return follow_planner("nn2opt", instance, arg, seed)
+
+
+def nn2opt_plus_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Plan with nn2opt+ (nearest neighbour + 2-opt, improved on the exact route cost), then follow."""
+    return follow_planner("nn2opt+", instance, arg, seed)
+
+
+def ortools_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Plan with the OR-Tools routing solver, then follow."""
+    return follow_planner("ortools", instance, arg, seed)
+
+
+def construct_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Plan with the sweep / nearest-neighbour construction, then follow."""
+    return follow_planner("construct", instance, arg, seed)
