@@ -1,6 +1,6 @@
 """Closed-loop re-planning (policy ``milp-replan``).
 
-At every decision of a truck its own model (sequential or flexible, as in `milp_common`) is
+At every decision of a truck its own model (sequential or flexible, `solvers.milp.specs`) is
 solved again from the realised state: its node, energy, the clock, its remaining deliveries and,
 when it holds a port at a charger and may charge, the option to charge right there first. What is
 known about the stations at that moment enters as the earliest time a port frees for a newcomer:
@@ -30,6 +30,8 @@ DEFAULT_CHARGE_ESTIMATE_H = 1.0
 
 
 class MilpReplan:
+    """Closed-loop policy: at each decision, re-solve the truck's MILP from its realised state."""
+
     name = "milp-replan"
 
     def __init__(self, *, time_limit: float = 10.0, mip_gap: float = 1e-4, threads: int = 1, seed: int = 0,
@@ -46,6 +48,7 @@ class MilpReplan:
         self._reservations: dict[int, list] = {}
 
     def reset(self, sim: Any, seed: int) -> None:
+        """Start an episode (the model context is rebuilt only for a new instance)."""
         if self._inst is not sim.instance:
             self._inst = sim.instance
             self._ctx = Ctx(sim.instance, self.settings)
@@ -119,6 +122,7 @@ class MilpReplan:
 
     # ------------------------------------------------------------------ act
     def act(self, decision: Any) -> Any:
+        """The first step of a fresh plan from the realised state (the fleet heuristic if none)."""
         sim, i = decision.sim, decision.truck
         if self._inst is not sim.instance:
             self.reset(sim, 0)

@@ -33,8 +33,10 @@ class Option:
 
     @property
     def e_nom(self) -> tuple[float, ...]:
+        """The hops' nominal energies."""
         return self.en or self.e
 
     @property
     def m(self) -> int:
+        """The number of chargers visited."""
         return len(self.chargers)

@@ -16,12 +16,12 @@ import time
 from typing import Any
 
 from ..core.result import SolveResult
+from .budget import DFJ_SHARE
 from .builder import Builder, value
 from .context import Ctx
 from .cuts import dfj_rounds
 from .specs import min_charges, n_deliveries, n_options, tour_k_min
 from .types import (
-    DFJ_SHARE,
     EPS_KWH,
     FULL_DFJ,
     PORT_SEP,
@@ -475,7 +475,7 @@ class Model(Builder):
 
     def _k_min(self, spec: TruckSpec) -> int:
         """At least this many charger stops: the stop-by-stop bound of `min_charges`, and for
-        large flexible trucks the minimum-energy tour bound of `milp_cuts.min_charges_tour`."""
+        large flexible trucks the minimum-energy tour bound of `cuts.min_charges_tour`."""
         k = min_charges(spec)
         if spec.flexible and n_deliveries(spec) > FULL_DFJ:
             k = max(k, tour_k_min(spec))

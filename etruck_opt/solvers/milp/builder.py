@@ -42,20 +42,22 @@ def value(x: Any) -> float:
 
 
 class Builder:
-    """Pyomo model-building helpers and the HiGHS run, shared by `Model` and the segment model
-    (`milp_segments`): needs `self.m` (v: VarList, y: binary VarList, c: ConstraintList) and
-    `self.settings`."""
+    """Pyomo model-building helpers and the HiGHS run, shared by the arc and the segment model:
+    needs `self.m` (v: VarList, y: binary VarList, c: ConstraintList) and `self.settings`."""
 
     def var(self, lb: float | None = 0.0, ub: float | None = None):
+        """A new continuous variable with bounds [lb, ub]."""
         v = self.m.v.add()
         v.setlb(lb)
         v.setub(ub)
         return v
 
     def binary(self):
+        """A new binary variable."""
         return self.m.y.add()
 
     def add(self, expr) -> None:
+        """Add a constraint (a constant False becomes an infeasible row, a constant True nothing)."""
         if isinstance(expr, (bool, np.bool_)):  # a constraint between constants
             if not expr:
                 self.m.c.add(self.var(1.0, 1.0) <= 0.0)

@@ -1,11 +1,10 @@
-"""Solving one flexible truck by its number of charges (issue #3), with the segment model of
-`milp_segments`: an incumbent from a visiting order in the arc model, then one segment model per
+"""One flexible truck solved by its number of charges, with the segment model (`segments`): an incumbent from a visiting order in the arc model, then one segment model per
 class of routes — exactly m charges for m = k_min … m_inc (the incumbent's), and at least
 m_inc + 1 (the tail, split into exactly m and at least m + 1 while its relaxed extra charges
 undercut the incumbent) — each with the incumbent as cutoff; a better route is re-solved in the
 arc model with its order fixed, so the plan is always the arc model's. The bound is the least of
 the classes' bounds. With at least SETPART_MIN_S seconds, trucks with more than
-SETPART_MIN_DELIVERIES deliveries first get the set-partitioning bound of `milp_setpart`
+SETPART_MIN_DELIVERIES deliveries first get the set-partitioning bound (`setpart`)
 (SETPART_SHARE of the time); its bound floors the classes'."""
 from __future__ import annotations
 
@@ -14,20 +13,14 @@ import time
 from typing import Any
 
 from ..core.result import SolveResult
+from .budget import CHAIN_S, DFJ_SEG_SHARE, INC_SHARE, SEG_ORDER_S, SETPART_MIN_S, SETPART_SHARE
 from .context import Ctx
 from .segments import SegmentModel, seg_cuts
 from .setpart import setpart_bound
 from .types import Leg, Settings, TruckSpec
 
 MAX_SEG_J = 6  # tail classes are split (one more explicit charge) up to this many charges
-SEG_ORDER_S = 2.0  # seconds kept back for re-solving the segment model's route in the arc model
-DFJ_SEG_SHARE = 0.15  # share of a class's time for its LP cut rounds
-SETPART_SHARE = 0.8  # share of the time for the set-partitioning bound (`milp_setpart`), before the classes
-INC_SHARE = 0.1  # share of the time for the incumbent: the hint order re-solved in the arc model
-CHAIN_S = 5.0  # seconds at most for the arc model held to one chain of the set-partitioning bound
 SETPART_MIN_DELIVERIES = 8  # trucks with more deliveries get it (the smaller are proven fast without)
-SETPART_MIN_S = 20.0  # and only with this much time (1T20S at 30 s: the hard seeds 0, 2, 3, 5 are
-# proven by it in 9–29 s; seeds 1, 8, 9, whose pools are too large, lose about 1 s to it)
 
 
 def warm_start(seg: SegmentModel, legs: tuple[Leg, ...], seconds: float) -> bool:
@@ -104,8 +97,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         best_obj, legs, best_arcs, m_inc, saved = math.inf, (), None, k_min, None
     dels = sorted(p for p, s in enumerate(spec.stops) if s.kind == "delivery")
     info: list = []
-    # the set-partitioning bound first (given SETPART_MIN_S): the strongest bound on the hard 1T20S
-    # seeds (milp_setpart: 1T20S seed 0 49.0 h against the classes' 40.2 h), returning if it proves the gap
+    # the set-partitioning bound first (given SETPART_MIN_S), returning if it proves the gap
     sp_bound = None
     if best_obj < math.inf and len(dels) > SETPART_MIN_DELIVERIES and time_left >= SETPART_MIN_S:
         def structure(allowed: dict[int, set]) -> tuple[float | None, float | None]:

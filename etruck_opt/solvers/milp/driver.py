@@ -8,8 +8,9 @@ from ...errors import SolverError
 from ...plan import Plan, TruckRoute
 from ..core.result import SolveResult
 from .actions import drop_idle_visit, fleet_replay, make_safe, plan_actions
+from .budget import HINT_MAX_S, HINT_SHARE
 from .context import Ctx
-from .hints import HINT_MAX_S, HINT_SHARE, order_hints
+from .hints import order_hints
 from .portfolio import diagnose, solve_truck
 from .ports import PortCoupling
 from .specs import flexible_spec, n_deliveries, sequential_spec, tour_k_min

@@ -5,9 +5,6 @@ from ..heuristics import ortools_orders
 from .context import Ctx
 from .types import TruckSpec
 
-HINT_SHARE = 0.15  # share of the time limit (at most HINT_MAX_S) the OR-Tools order search gets
-HINT_MAX_S = 4.0
-
 
 def order_hints(ctx: Ctx, specs: list[TruckSpec], seconds: float) -> dict[int, list[tuple[int, int]]]:
     """Visiting orders from the OR-Tools order search as MIP-start arcs per truck (truck index →

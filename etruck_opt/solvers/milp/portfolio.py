@@ -11,15 +11,12 @@ from dataclasses import replace
 from ..core.deadline import Deadline
 from ..core.result import SolveResult
 from .arc_model import Model
+from .budget import ARC_FIRST, PORTFOLIO_FIRST, SEG_FIRST
 from .charge_classes import solve_segments
 from .context import Ctx
 from .segments import eligible
 from .specs import min_charges, n_deliveries, n_options, tour_k_min
 from .types import FULL_DFJ, Settings, TruckSpec
-
-PORTFOLIO_FIRST = 0.3  # share of the time the per-option model gets before the aggregated one
-SEG_FIRST = 0.25  # k_min ≥ 1, ≤ FULL_DFJ deliveries: the segment model's share before the arc model
-ARC_FIRST = 0.4  # k_min = 0: the arc model's share before the segment model
 
 
 def _better(r1: SolveResult, r2: SolveResult) -> bool:

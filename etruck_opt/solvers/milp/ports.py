@@ -17,9 +17,10 @@ import time
 from dataclasses import replace
 
 from .arc_model import Model
+from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, REPLAN_EXTRA_S, REPLAN_SHARE
 from .context import Ctx
 from .specs import flexible_spec, sequential_spec
-from .types import PORT_SEP, PortVisit, Settings, TruckSolution, TruckSpec
+from .types import PORT_SEP, Settings, TruckSolution, TruckSpec
 
 
 def station_conflicts(ctx: Ctx, sols: dict[int, TruckSolution], tol: float = 1e-6) -> list[tuple[int, set[int]]]:
@@ -104,7 +105,7 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
         if blocked:
             for wait_ok in (False, True):
                 model = Model(ctx, [with_blocked(spec, blocked, wait_ok)], [], settings)
-                r = model.solve(max(0.5, min(deadline - time.perf_counter(), 0.05 * settings.time_limit + 1.0)))
+                r = model.solve(max(0.5, min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)))
                 if r.has_solution:
                     sols[t] = model.extract()[0]
                     repaired.add(t)
@@ -114,7 +115,6 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
     return n
 
 
-IMPROVE_RESERVE = 0.03  # share of the time limit kept free at the end of the improvement pass
 
 
 def improve_repaired(ctx: Ctx, by_index: dict, sols: dict, comp_res: dict, repaired: set, settings: Settings,
@@ -136,7 +136,7 @@ def improve_repaired(ctx: Ctx, by_index: dict, sols: dict, comp_res: dict, repai
             continue
         spec = with_blocked(by_index[t], blocked_intervals(ctx, sols, t), True)
         model = Model(ctx, [spec], [], settings)
-        r = model.solve(min(left, 0.05 * settings.time_limit + 1.0))
+        r = model.solve(min(left, REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S))
         if r.has_solution:
             new = model.extract()[0]
             if new.finish < sols[t].finish - 1e-6:
@@ -153,6 +153,7 @@ ALTERNATIVES = 3  # dominated single-charger detours offered to trucks that meet
 
 
 def widen(ctx: Ctx, spec: TruckSpec, mode: str | None) -> TruckSpec | None:
+    """The truck's model data with ALTERNATIVES dominated detours per arc (None when it re-plans from a state)."""
     if spec.start_charger >= 0 or spec.t0 > 0:
         return None
     order = "flexible" if spec.flexible else "sequential"
@@ -162,6 +163,7 @@ def widen(ctx: Ctx, spec: TruckSpec, mode: str | None) -> TruckSpec | None:
 
 
 def with_blocked(spec: TruckSpec, blocked: dict, wait_ok: bool) -> TruckSpec:
+    """A copy of `spec` whose chargers have no free port in the `blocked` windows (waiting allowed or not)."""
     return replace(spec, blocked=blocked, wait_ok=wait_ok)
 
 
@@ -278,7 +280,7 @@ class PortCoupling:
         for comp in sorted(exact):
             mem = [self.by_index[t] for t in self.members_of(comp)]
             model = Model(ctx, mem, sorted(self.pairs_of.get(comp, ())), settings)
-            cap_s = max(5.0, 0.25 * settings.time_limit)  # an exact component may not eat the budget
+            cap_s = max(EXACT_MIN_S, EXACT_SHARE * settings.time_limit)  # an exact component may not eat the budget
             r = model.solve(max(min(self.deadline - time.perf_counter(), cap_s), 0.5))
             self.n_solves += 1
             if r.status == "infeasible":

@@ -75,6 +75,7 @@ def sequential_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | No
 def flexible_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | None = None, t0: float = 0.0,
                   remaining: list[int] | None = None, start_charger: int = -1,
                   alternatives: int = 0) -> tuple[TruckSpec | None, str]:
+    """The model data of truck i in free order (optionally from a realised state), or a reason."""
     inst, st = ctx.inst, ctx.settings
     names = inst.network.nodes
     truck, s, dels, end, cap, bmin, b0, require = truck_state(ctx, i, node, b0, remaining)
@@ -155,14 +156,17 @@ def min_charges(spec: TruckSpec) -> int:
 
 
 def n_deliveries(spec: TruckSpec) -> int:
+    """The number of deliveries of the truck."""
     return sum(1 for s in spec.stops if s.kind == "delivery")
 
 
 def tour_k_min(spec: TruckSpec) -> int:
+    """The minimum-energy-tour bound on the truck's charger stops (`cuts.min_charges_tour`), cached."""
     if spec.k_min_tour is None:
         spec.k_min_tour = min_charges_tour(spec)
     return spec.k_min_tour
 
 
 def n_options(spec: TruckSpec) -> int:
+    """The number of (arc, option) pairs of the truck's model."""
     return sum(len(o) for arcs in spec.arcs.values() for _, o in arcs)

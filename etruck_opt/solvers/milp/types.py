@@ -11,13 +11,14 @@ from ..core.pwl import DEFAULT_TOL_FRAC
 
 FULL_DFJ = 8  # flexible trucks with at most this many deliveries get every subtour cut
 PORT_SEP = 1e-4  # h: a re-planned visit before a blocked interval ends this much before it starts
-DFJ_SHARE = 0.15  # at most this share of a solve separates subtour rows on the LP (larger trucks)
 EPS_KWH = 1e-5  # arrival energies stay this much above b_min (the simulator's check is strict)
 INF = math.inf
 
 
 @dataclass
 class Stop:
+    """A stop of a truck's model: its node, kind, unloading hours and reachable-charger energy."""
+
     node: int  # network index (-1: virtual sink)
     kind: str  # start | delivery | end | sink
     unload: float = 0.0
@@ -27,6 +28,8 @@ class Stop:
 
 @dataclass
 class TruckSpec:
+    """One truck's model data: stops, the options of every arc, battery, start state and limits."""
+
     index: int  # truck index in the instance
     stops: list[Stop]
     arcs: dict[int, list[tuple[int, list[Option]]]]
@@ -42,11 +45,13 @@ class TruckSpec:
     blocked: dict[int, list[tuple[float, float]]] = field(default_factory=dict)  # charger → no free port
     wait_ok: bool = False  # with `blocked`: may wait for a port (else charge only in free windows)
     empty: bool = False  # nothing to do
-    k_min_tour: int | None = None  # cache of milp_cuts.min_charges_tour (flexible, > FULL_DFJ deliveries)
+    k_min_tour: int | None = None  # cache of cuts.min_charges_tour (flexible, > FULL_DFJ deliveries)
 
 
 @dataclass
 class Settings:
+    """The MILP's options (charger stops per leg, discrete durations, ports, time, gap, HiGHS)."""
+
     K: int = 2
     discrete: bool = False
     port_capacity: bool = True
