@@ -151,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     t_all = time.perf_counter()
     parts = [f"# The paper's tables, regenerated\n\nNetwork `{args.network}`; seed {args.seed}; "
              f"methods {', '.join(f'`{m}`' for m in methods)}. Our columns first, the paper's published "
-             "figures (its tables, as in PAPER_FACTS.md) after them (`·`: not published). Std: sample std over scenarios."]
+             "figures (its tables, as in PAPER_FACTS.md) after them (`·`: not published). "
+             "Std: sample std over scenarios."]
 
     if "detail" not in skip:
         rows, skipped = run_table("10T3S", ["10T3S"], methods, {"10T3S": args.scenarios}, args, log, file="fleet")

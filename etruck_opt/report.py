@@ -52,7 +52,8 @@ def default_reference(df: Any, reference: str | None = None) -> str:
     methods = methods_of(df)
     if reference is not None:
         if reference not in methods:
-            raise InstanceError("--reference", "reference", f"{reference!r} is not in the results (methods: {', '.join(methods)})")
+            raise InstanceError("--reference", "reference",
+                                f"{reference!r} is not in the results (methods: {', '.join(methods)})")
         return reference
     return "milp" if "milp" in methods else methods[0]
 

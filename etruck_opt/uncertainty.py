@@ -100,7 +100,8 @@ class Uncertainty:
         if not (self.enabled and un.enabled) or u0_h <= 0.0:
             return u0_h
         hour = at_h % 24.0
-        std = un.cv * u0_h * (un.business_multiplier if un.business_hours_h[0] <= hour < un.business_hours_h[1] else 1.0)
+        busy = un.business_hours_h[0] <= hour < un.business_hours_h[1]
+        std = un.cv * u0_h * (un.business_multiplier if busy else 1.0)
         std = min(std, un.std_cap_h)
         q = min(un.clip[1] * u0_h, max(un.clip[0] * u0_h, u0_h + std * z))
         return max(un.floor_h, q)

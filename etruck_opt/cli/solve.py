@@ -23,6 +23,8 @@ def register(sub) -> None:
     p.add_argument("--no-port-capacity", action="store_true", help="the paper's decoupled per-truck model")
     p.add_argument("--discrete", action="store_true", help="charge durations from the instance's set only")
     p.add_argument("--max-chargers-per-leg", type=int, default=2)
+    p.add_argument("--polish", action="store_true",
+                   help="then re-optimise each route's charge amounts with cvxpy (routes fixed)")
     p.add_argument("--verbose", action="store_true", help="solver log on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("-o", "--output", help="write the plan as JSON")
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     plan = solve_instance(inst, args.method, mode=args.mode, time_limit=args.time_limit, mip_gap=args.mip_gap,
                           threads=args.threads, seed=args.seed, verbose=args.verbose,
                           port_capacity=not args.no_port_capacity, discrete=args.discrete,
-                          max_chargers_per_leg=args.max_chargers_per_leg)
+                          max_chargers_per_leg=args.max_chargers_per_leg, polish=args.polish)
     if args.output:
         plan.save(args.output)
     summary = plan.summary()

@@ -170,19 +170,22 @@ def _read_function(func: ET.Element, path: str, file: str, battery_wh: float) ->
         raise InstanceError(file, f"{path}/breakpoint", "no breakpoints")
     if points[0] != (0.0, 0.0):
         if points[0][0] <= 0.0 or points[0][1] <= 0.0:
-            raise InstanceError(file, f"{path}/breakpoint[1]", f"first breakpoint must be (0, 0) or positive, got {points[0]}")
+            raise InstanceError(file, f"{path}/breakpoint[1]",
+                                f"first breakpoint must be (0, 0) or positive, got {points[0]}")
         points.insert(0, (0.0, 0.0))
     slopes: list[float] = []
     for (t0, b0), (t1, b1) in zip(points, points[1:]):
         if not (t1 > t0 and b1 > b0):
-            raise InstanceError(file, path, "breakpoints must be strictly increasing in charging_time and battery_level")
+            raise InstanceError(file, path,
+                                "breakpoints must be strictly increasing in charging_time and battery_level")
         slopes.append((b1 - b0) / (t1 - t0))
     for s0, s1 in zip(slopes, slopes[1:]):
         if s1 > s0 * (1.0 + 1e-12):
             raise InstanceError(file, path, "charging function is not concave")
     last = points[-1][1]
     if abs(last - battery_wh) > 1e-9 * battery_wh:
-        raise InstanceError(file, path, f"last battery_level {last:g} Wh differs from battery_capacity {battery_wh:g} Wh")
+        raise InstanceError(file, path,
+                            f"last battery_level {last:g} Wh differs from battery_capacity {battery_wh:g} Wh")
     return tuple((t, b / 1000.0) for t, b in points)
 
 

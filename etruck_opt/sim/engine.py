@@ -31,7 +31,7 @@ class Simulator:
     def __init__(self, instance: Instance, trace: bool = False, deterministic: bool | None = None):
         self.instance = inst = instance
         net = inst.network
-        self.space = space = ActionSpace.of(inst)
+        self.space = ActionSpace.of(inst)
         self.n_trucks = len(inst.trucks)
         self.noisy = inst.uncertainty.enabled if deterministic is None else not deterministic
         self.unc = inst.uncertainty

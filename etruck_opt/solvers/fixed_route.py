@@ -6,7 +6,7 @@ charging times are measured on them) and conservative levels a_k (trips cost α�
 arrival keeps a_k ≥ b_min + ε, plus the reachable-charger requirement at deliveries); at a
 charger stop j the truck charges from its nominal arrival n_j to a target y_j ≥ n_j and both
 chains restart at y_j. Charging time Σ_j T_j(y_j) − T_j(n_j), with T_j the station's PWL from
-`pwl.py` (exact for piecewise-linear and linear curves).
+`core/pwl.py` (exact for piecewise-linear and linear curves).
 
 T_j(y) is convex in the target where the curve is concave (charging slows down), which makes
 "how much to charge at one stop" a convex problem. With several stops the arrival level of a
@@ -38,13 +38,16 @@ from .milp.types import EPS_KWH, Settings, Stop, TruckSpec
 
 @dataclass(frozen=True)
 class FixedRouteResult:
+    """The charging of one fixed route: status, charging hours, per charger stop its target and arrival
+    levels, the route's total hours; `exact` False when the convex–concave fallback gave it."""
+
     status: str  # optimal | infeasible | local
     charge_h: float  # total charging time (model, PWL)
     targets: tuple[float, ...]  # per charger stop: level to charge to (kWh)
     arrivals: tuple[float, ...]  # per charger stop: nominal arrival level
     total_h: float  # drive + unload + charge from the route's start
     exact: bool = True
-    combos: int = 0
+    combos: int = 0  # (concave run, convex run) combinations over the charger stops
 
 
 def _runs_pieces(pw: PWL, kind: str) -> list[tuple[float, float, list[tuple[float, float]]]]:
@@ -96,7 +99,8 @@ class _LP:
         self.prob = cp.Problem(cp.Minimize(charge), cons)
         self.nom, self.y, self.stops = nom, y, data["stops"]
 
-    def solve(self, runs_in: list, runs_out: list, L_in: int, L_out: int) -> tuple[float, np.ndarray, np.ndarray] | None:
+    def solve(self, runs_in: list, runs_out: list, L_in: int,
+              L_out: int) -> tuple[float, np.ndarray, np.ndarray] | None:
         m = len(runs_in)
         lo_in, hi_in, lo_out, hi_out = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
         s_in, c_in = np.zeros((m, L_in)), np.zeros((m, L_in))
@@ -241,8 +245,8 @@ def route_of(plan_route: Any, inst: Any, truck: int) -> list[str]:
 
 
 def polish_plan(inst: Any, plan: Any) -> Any:
-    """Re-optimise the charge amounts of every route of `plan` (any method's) with the fixed
-    route fixed; predictions recomputed by the nominal fleet replay. Routes stay as they are."""
+    """Re-optimise the charge amounts of every route of `plan` (any method's) on its fixed route; predictions
+    recomputed by the nominal fleet replay. Routes stay as they are."""
     from dataclasses import replace
 
     from ..plan import TruckRoute
@@ -257,7 +261,8 @@ def polish_plan(inst: Any, plan: Any) -> Any:
         route = route_of(r, inst, i)
         res = optimize_route_charging(inst, i, route, ctx=ctx)
         if res.status == "infeasible":
-            return replace(plan, reason=(plan.reason + "; " if plan.reason else "") + f"polish: truck {tr.id} infeasible")
+            return replace(plan, reason=(plan.reason + "; " if plan.reason else "")
+                           + f"polish: truck {tr.id} infeasible")
         total += res.total_h
         idx = inst.network.index
         nodes = [idx[x] for x in route]
@@ -265,7 +270,8 @@ def polish_plan(inst: Any, plan: Any) -> Any:
         acts, j = [], 0
         for k in range(1, len(nodes)):
             u, v = nodes[k - 1], nodes[k]
-            acts.append(["drive", v, float(ctx.time[u, v]), float(ctx.energy[u, v]), float(ctx.energy_alpha[u, v]), None, 0.0])
+            acts.append(["drive", v, float(ctx.time[u, v]), float(ctx.energy[u, v]), float(ctx.energy_alpha[u, v]),
+                         None, 0.0])
             if v in dels:
                 acts.append(["unload", v, ctx.unload[v]])
             elif v in ctx.charger_at and k < len(nodes) - 1:
@@ -277,3 +283,28 @@ def polish_plan(inst: Any, plan: Any) -> Any:
     steps = fleet_replay(ctx, specs, acts_by)
     routes = tuple(TruckRoute(inst.trucks[s.index].id, tuple(steps[s.index])) for s in specs)
     return replace(plan, routes=routes, method=plan.method + "+cvx", objective=total)
+
+
+def polish_charging(inst: Any, plan: Any) -> Any:
+    """`plan` with every route's charge amounts re-optimised (`polish_plan`), kept only when its
+    predicted total time is no worse; the status stays the plan's, the gap is recomputed."""
+    from dataclasses import replace
+
+    if not plan.routes or plan.status not in ("optimal", "feasible"):
+        return plan
+    if dict(plan.info).get("discrete") or inst.deliveries_pool:
+        raise SolverError("--polish: needs continuous charge targets on an instance without a delivery pool "
+                          "(methods that can: milp, nn2opt, nn2opt+, ortools, construct, without --discrete)")
+    before = plan.predicted_totals()["total_time_h"]
+    polished = polish_plan(inst, plan)
+    after = polished.predicted_totals()["total_time_h"]
+    info = dict(plan.info)
+    if polished.method == plan.method:  # a route had no feasible charging: nothing changed
+        info["polish"] = polished.reason.rpartition("polish: ")[2] or "not applied"
+        return replace(plan, info=tuple(sorted(info.items())))
+    if after > before + 1e-9:
+        info["polish"] = "no gain"
+        return replace(plan, info=tuple(sorted(info.items())))
+    info["polish"] = f"{before - after:.6g} h saved"
+    gap = None if plan.bound is None else max(0.0, (after - plan.bound) / max(1e-9, abs(after)))
+    return replace(polished, objective=after, gap=gap, info=tuple(sorted(info.items())))

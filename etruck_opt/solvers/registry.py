@@ -44,8 +44,17 @@ def planner(method: str) -> Callable[..., Any]:
 def solve_instance(inst: Any, method: str = "milp", *, mode: str | None = None, time_limit: float = 60.0,
                    mip_gap: float = 1e-4, threads: int = 1, seed: int = 0, verbose: bool = False,
                    port_capacity: bool = True, discrete: bool = False, max_chargers_per_leg: int = 2,
-                   **extra: Any) -> Any:
-    """Plan the instance with `method`; never raises on infeasibility (status 'infeasible')."""
-    return planner(method)(inst, mode=mode, time_limit=time_limit, mip_gap=mip_gap, threads=threads, seed=seed,
+                   polish: bool = False, **extra: Any) -> Any:
+    """Plan the instance with `method`; never raises on infeasibility (status 'infeasible').
+
+    `polish`: then re-optimise the charge amounts of every route with cvxpy, routes fixed
+    (`fixed_route.polish_charging`); the polished plan is kept only where it is no worse.
+    """
+    plan = planner(method)(inst, mode=mode, time_limit=time_limit, mip_gap=mip_gap, threads=threads, seed=seed,
                            verbose=verbose, port_capacity=port_capacity, discrete=discrete,
                            max_chargers_per_leg=max_chargers_per_leg, **extra)
+    if polish:
+        from .fixed_route import polish_charging
+
+        plan = polish_charging(inst, plan)
+    return plan

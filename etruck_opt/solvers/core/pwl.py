@@ -5,13 +5,12 @@ energy range a truck can be in). The CCCV curve is a smooth function, tabulated 
 `etruck_opt.charging` on 2000 cells; for the MILP it is simplified greedily to a few chords so
 that the *energy-equivalent* error — the horizontal distance between the chord curve and the
 exact table, i.e. how much energy the model's T̂ and the true T disagree on at the same time —
-stays below `tol_frac` × capacity (default 0.25 %, half the 0.5 % the issue allows; about 6
-segments on [5 %, 100 %] for the paper's 50 kW / 25 kW / 0.85 profile).
+stays below `tol_frac` × capacity (default `DEFAULT_TOL_FRAC`).
 
 A `PWL` also knows its *runs*: maximal stretches of non-increasing slopes (concave runs) and of
 non-decreasing slopes (convex runs). The MILP needs a binary only between runs: within a concave
 run an objective that wants T(b_in) large fills the segments in order by itself, and within a
-convex run an objective that wants T(b_out) small does (see milp_common).
+convex run an objective that wants T(b_out) small does (see `milp/builder.py`, `Builder.pwl_time`).
 """
 from __future__ import annotations
 
@@ -22,7 +21,7 @@ import numpy as np
 
 from ...charging import ChargingCurve
 
-DEFAULT_TOL_FRAC = 0.0025
+DEFAULT_TOL_FRAC = 0.0025  # the largest energy-equivalent error of the CCCV chords, as a share of capacity
 
 
 @dataclass(frozen=True)
@@ -35,10 +34,12 @@ class PWL:
 
     @property
     def slopes(self) -> tuple[float, ...]:
+        """Hours per kWh on each segment between knots."""
         return tuple((t1 - t0) / (b1 - b0) for b0, b1, t0, t1 in zip(self.b, self.b[1:], self.t, self.t[1:]))
 
     @property
     def widths(self) -> tuple[float, ...]:
+        """The kWh width of each segment between knots."""
         return tuple(b1 - b0 for b0, b1 in zip(self.b, self.b[1:]))
 
     def __call__(self, x: float) -> float:

@@ -101,13 +101,12 @@ def solve_routing(inst: Instance, time_limit_s: float = 10.0, *, mode: str | Non
                   n_low: int | None = None, n_high: int | None = None, duration_tol_h: float = 0.0,
                   first_solution: str | None = None, seed: int = 0, verbose: bool = False,
                   initial: list[tuple[str, list[tuple[int, float | None]]]] | None = None) -> RoutingResult:
-    """Route the instance's trucks (each over its own deliveries) and the pool vehicles (over the
-    pooled deliveries) with charge copies. Deliveries of a sequential truck (order per `mode` or the
-    truck) keep their order: such a truck is routed as given, with charging chosen by the model.
-
-    `initial`: a start solution, per vehicle label its visits in order as (network node, None) for a
-    delivery and (charger node, level to charge to in kWh) for a charge; charge copies are picked to
-    reach those levels. If the model rejects it, the search starts from its own first solution."""
+    """Route the instance's trucks (each over its own deliveries; a sequential one's order kept) and the pool
+    vehicles (over the pooled deliveries) with charge copies, optionally from a start solution `initial`."""
+    # `initial`: per vehicle label its visits in order, (network node, None) for a delivery and (charger node,
+    # level to charge to in kWh) for a charge; charge copies are picked to reach those levels. If the model
+    # rejects it, the search starts from its own first solution. A sequential truck's order comes from `mode`
+    # or the truck; its charging is chosen by the model.
     try:
         from ortools.constraint_solver import pywrapcp, routing_enums_pb2
     except ImportError as exc:  # pragma: no cover - dependency is required

@@ -8,7 +8,7 @@ for the MILP (which may only do better).
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 

@@ -367,7 +367,8 @@ class Model(Builder):
                     self.add(yv >= n_in)
                     self.add(yv <= cap * x)
                     t_in = self.pwl_time(n_in, x, pw, "upper")
-                    t_out = self.epigraph(yv, x, pw) if len(pw.runs("convex")) == 1 else self.pwl_time(yv, x, pw, "lower")
+                    convex = len(pw.runs("convex")) == 1
+                    t_out = self.epigraph(yv, x, pw) if convex else self.pwl_time(yv, x, pw, "lower")
                     self.add(t_out - t_in >= min(pw.slopes) * (yv - n_in))
                     ct = t_out - t_in
                     zs = None
@@ -386,7 +387,8 @@ class Model(Builder):
                         ct = ctv
                     A_ = prev_t + o.t[j] * x
                     W = None
-                    if st.port_capacity and (spec.index, p, s_) in self.coupled_slots or (spec.blocked and spec.wait_ok):
+                    coupled = st.port_capacity and (spec.index, p, s_) in self.coupled_slots
+                    if coupled or (spec.blocked and spec.wait_ok):
                         W = self.var(0.0, Mt)
                         self.add(W <= Mt * x)
                     S_ = A_ + (W if W is not None else 0.0)
@@ -464,7 +466,8 @@ class Model(Builder):
         if k_min > 0:
             self.add(sum(o.m * x for xs in tv.x.values() for _, _, o, x in xs) >= k_min)
             # and at least ⌈k_min / K⌉ legs with a charger (else the LP takes half a 2-stop detour)
-            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= math.ceil(k_min / max(1, self.settings.K)))
+            legs = math.ceil(k_min / max(1, self.settings.K))
+            self.add(sum(x for xs in tv.x.values() for _, _, o, x in xs if o.m) >= legs)
         term = spec.terminal
         tv.finish = tv.A[term] + spec.stops[term].unload
         self.add(tv.finish == spec.t0 + dur)

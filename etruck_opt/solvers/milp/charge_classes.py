@@ -1,11 +1,13 @@
-"""One flexible truck solved by its number of charges, with the segment model (`segments`): an incumbent from a visiting order in the arc model, then one segment model per
-class of routes — exactly m charges for m = k_min … m_inc (the incumbent's), and at least
-m_inc + 1 (the tail, split into exactly m and at least m + 1 while its relaxed extra charges
-undercut the incumbent) — each with the incumbent as cutoff; a better route is re-solved in the
-arc model with its order fixed, so the plan is always the arc model's. The bound is the least of
-the classes' bounds. With at least SETPART_MIN_S seconds, trucks with more than
-SETPART_MIN_DELIVERIES deliveries first get the set-partitioning bound (`setpart`)
-(SETPART_SHARE of the time); its bound floors the classes'."""
+"""One flexible truck solved by its number of charges, with the segment model (`segments`).
+
+First an incumbent from a visiting order in the arc model; then one segment model per class of
+routes — exactly m charges for m = k_min … m_inc (the incumbent's), and at least m_inc + 1 (the
+tail, split into exactly m and at least m + 1 while its relaxed extra charges undercut the
+incumbent) — each with the incumbent as cutoff. A better route is re-solved in the arc model with
+its order fixed, so the plan is always the arc model's. The bound is the least of the classes'
+bounds. With at least SETPART_MIN_S seconds, trucks with more than SETPART_MIN_DELIVERIES
+deliveries first get the set-partitioning bound (`setpart`), which floors the classes' bounds.
+"""
 from __future__ import annotations
 
 import math

@@ -1,11 +1,11 @@
-"""Cuts for the flexible MILP (see `milp_common`): DFJ subtour row generation on the LP
-relaxation, and a lower bound on the number of charger stops from a minimum-energy tour.
+"""Cuts for the flexible MILP (`arc_model.Model`, `segments.SegmentModel`): DFJ subtour row
+generation on the LP relaxation, and a lower bound on the number of charger stops from a
+minimum-energy tour.
 
 * `dfj_rounds`: relax the binaries, solve the LP, separate violated subtour constraints
   Σ_{p,q∈S} y_pq ≤ |S| − 1 exactly (a max-flow from the start to every delivery on the support
   graph, the terminal merged into the start), add them, repeat; then restore the binaries. The
-  cuts stay in the MIP (they are valid for every route). Measured on California 1T20S (seed 0):
-  root LP 26.2 → 32.7 in 8 rounds (≈ 1.5 s).
+  cuts stay in the MIP (they are valid for every route).
 * `min_charges_tour`: every route with k charger stops spends at most b0 − b_min + k·(cap − b_min)
   of α-scaled energy between its stops (the conservative chain restarts at each target ≤ cap and
   never drops below b_min), so k ≥ ⌈(E* − (b0 − b_min)) / (cap − b_min)⌉ with E* the minimum
@@ -73,10 +73,9 @@ def separate_dfj(spec, y_val: dict[tuple[int, int], float], tol: float = 1e-4) -
 
 
 def cut_rounds(model, separate, time_cap: float, max_rounds: int = 50) -> CutRounds:
-    """Row generation on the LP relaxation of `model`: relax its binaries, solve the LP, add the
-    rows `separate()` returns for the LP point (a list of Pyomo relations), repeat until none or
-    the time cap; then restore the binaries (the rows stay: they must be valid for every
-    integer solution)."""
+    """Row generation on the LP relaxation of `model`: add the rows `separate()` returns (Pyomo relations) for
+    each LP point until none or the time cap, then restore the binaries; the rows stay, so they must be valid
+    for every integer solution."""
     import pyomo.environ as pe
 
     t_end = time.perf_counter() + time_cap
@@ -212,11 +211,9 @@ def min_tour_energy(spec, time_cap: float = 2.0, stops: int = 0) -> float:
 
 
 def min_charges_tour(spec, time_cap: float = 2.0, max_stops: int = 8) -> int:
-    """The smallest k with k ≥ ⌈(E*(k) − (b0 − b_min)) / (cap − b_min)⌉, E*(k) the least α-energy of
-    a route with at least k charger stops (`min_tour_energy`): any route with k stops spends at
-    least E*(k) and at most b0 − b_min + k·(cap − b_min), so no route has fewer. E*(k) grows with
-    k by the detours to the chargers (California 1T20S seed 0: k = 1 from E*(0) alone, 2 with
-    the detours)."""
+    """The smallest k with k ≥ ⌈(E*(k) − (b0 − b_min)) / (cap − b_min)⌉, E*(k) the least α-energy of a route with
+    ≥ k charger stops (`min_tour_energy`): a route with k stops spends at least E*(k) and at most
+    b0 − b_min + k·(cap − b_min), so no route has fewer. E*(k) grows with k by the detours to the chargers."""
     per = spec.cap - spec.bmin
     if per <= 0 or spec.start_charger >= 0:
         return 0

@@ -105,7 +105,8 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
         if blocked:
             for wait_ok in (False, True):
                 model = Model(ctx, [with_blocked(spec, blocked, wait_ok)], [], settings)
-                r = model.solve(max(0.5, min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)))
+                seconds = min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)
+                r = model.solve(max(0.5, seconds))
                 if r.has_solution:
                     sols[t] = model.extract()[0]
                     repaired.add(t)

@@ -1,9 +1,9 @@
-"""Segment formulation of one flexible truck (issue #3): the route cut at its charges.
+"""Segment formulation of one flexible truck: the route cut at its charges.
 
-Why: in the arc formulation (`milp_common`) the battery runs along the route through big-M
-rows, so its LP relaxation hardly sees that the energy between two charges is limited; on the
-California 1T20S instances, whose chargers lie 4–7 h from the deliveries, it spread the charging
-detours thin over fractional options and stayed 17–30 % below the best route.
+Why: in the arc formulation (`arc_model.Model`) the battery runs along the route through big-M
+rows, so its LP relaxation hardly sees that the energy between two charges is limited; where the
+chargers lie far from the deliveries it spreads the charging detours thin over fractional options
+and its bound stays far below the best route.
 
 Here a route with J charges is J + 1 *segments*: segment 0 leaves the start with b0, segment
 r ≥ 1 leaves the charger of boundary r at the charge's target level y_r, and each ends at the
@@ -33,21 +33,11 @@ the arc model (exact from below at the arrival, from above at the target).
 It is a *relaxation* of the arc model for its class of routes (its arcs are the first and last
 hops of the arc model's options, combined freely; gains are not clipped at capacity; the
 horizon, max duration and discrete durations are left out), so its dual bound is a valid lower
-bound for that class. `milp_classes.solve_segments` partitions the routes by their number of
+bound for that class. `charge_classes.solve_segments` partitions the routes by their number of
 charges (exact classes k_min … m_inc and a tail class), bounds each with the incumbent as
 cutoff, and re-solves a better route in the arc model with its visiting order fixed
 (`Model.solve_order`), which gives the plan: the plan is always the arc model's (it agrees with
-the simulator).
-
-Measured (1 thread, loaded 2-core machine). California 1T20S, 30 s, mip_gap 1 %
-(`benchmarks/milp_scale.py`): 6 of 10 within 1 % (before: 4), median gap 0.99 % (3.36 %),
-median 22.6 s (30.2 s); the four hard seeds keep 13–26 % gaps: their exact 2-charge class has
-an LP of 41.9 h against a best route of 51.35 h on seed 0 (the LP mixes routes that serve a
-delivery half in one segment, half in another), its bound reaches 44.0 h in 90 s; the 1-charge
-class is proven empty in 16 s and the ≥ 3-charge class ≥ 52.2 h in 20 s. E-VRP-NL published
-routes, flexible (`benchmarks/evrpnl_routes.py`): 127/127 optimal (see `milp_common`).
-Far-charger instances of 7–9 deliveries (tests): all optimal in 0.4–5.3 s, where the arc model
-alone needs 1.5–60 s and twice stops at the limit 4–13 % above the optimum.
+the simulator). Measured figures: docs/benchmarks.md.
 """
 from __future__ import annotations
 
@@ -341,10 +331,9 @@ class SegmentModel(Builder):
         return x
 
     def gsec_separator(self, tol: float = 1e-4):
-        """Per-segment connectivity rows violated at the LP point: a delivery q served in segment
-        r must be reached from that segment's origin (the start or a charger) by segment r's own
-        arcs, so for every set S ∋ q of deliveries, x^r(arcs into S) ≥ in^r(q). Separated exactly
-        by a min cut from the origin (chargers and the end merged into it) to q."""
+        """A separator of the per-segment connectivity rows x^r(arcs into S) ≥ in^r(q), S ∋ q deliveries (q served
+        in segment r is reached from that segment's origin, the start or a charger, by its own arcs); exact, by
+        a min cut from the origin (chargers and the end merged into it) to q, each row once."""
         import networkx as nx
 
         seen: set = set()
@@ -413,8 +402,9 @@ def eligible(spec: TruckSpec, ctx: Ctx) -> bool:
     """The segment model covers flexible trucks with at least two deliveries that start away from
     a charger and may charge, with no blocked port windows (the port loop's re-plans keep the
     arc model)."""
-    return (spec.flexible and not spec.empty and spec.start_charger < 0 and not spec.blocked and len(ctx.charger_nodes) > 0
-            and ctx.settings.K >= 1 and sum(1 for s in spec.stops if s.kind == "delivery") >= 2)
+    return (spec.flexible and not spec.empty and spec.start_charger < 0 and not spec.blocked
+            and len(ctx.charger_nodes) > 0 and ctx.settings.K >= 1
+            and sum(1 for s in spec.stops if s.kind == "delivery") >= 2)
 
 
 def seg_cuts(seg: SegmentModel, time_cap: float) -> CutRounds:

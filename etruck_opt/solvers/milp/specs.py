@@ -51,7 +51,10 @@ def sequential_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | No
         last = j == len(dels) - 1
         lb = 0.0
         if require and (not last or end is not None):
-            lb = mask_requirement(ctx, d, end if last else None) if last else max(0.0, ctx.alpha * float(ctx.to_charger_kwh[d]))
+            if last:
+                lb = mask_requirement(ctx, d, end)
+            else:
+                lb = max(0.0, ctx.alpha * float(ctx.to_charger_kwh[d]))
         stops.append(Stop(d, "delivery", ctx.unload[d], lb if lb < float("inf") else 0.0))
     if end is not None and end != stops[-1].node:
         stops.append(Stop(end, "end"))
@@ -127,11 +130,13 @@ def flexible_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | None
     for p in [0] + dpos:
         a = arcs_from(p)
         if not a:
-            return None, f"truck {truck.id}: no stop can be reached from {names[stops[p].node]} with at most {st.K} charger stop(s)"
+            return None, (f"truck {truck.id}: no stop can be reached from {names[stops[p].node]} "
+                          f"with at most {st.K} charger stop(s)")
         spec.arcs[p] = a
     for q in dpos:
         if not any(qq == q for arcs in spec.arcs.values() for qq, _ in arcs):
-            return None, f"truck {truck.id}: delivery {names[stops[q].node]} cannot be reached with at most {st.K} charger stop(s)"
+            return None, (f"truck {truck.id}: delivery {names[stops[q].node]} cannot be reached "
+                          f"with at most {st.K} charger stop(s)")
     return spec, ""
 
 

@@ -30,6 +30,8 @@ MAX_EVAL = 30  # chains solved exactly (or tried as routes) per bound
 
 @dataclass
 class Result:
+    """What `setpart_bound` proved and found, with the stages' facts in `info`."""
+
     bound: float | None  # a lower bound on the truck's objective (None: nothing proven)
     value: float | None = None  # the objective of the best route `structure` returned, if better than the incumbent
     info: dict = field(default_factory=dict)
@@ -37,12 +39,12 @@ class Result:
 
 def setpart_bound(ctx: Ctx, spec: TruckSpec, ub: float | None, time_cap: float, gap: float = 0.01,
                   structure=None) -> Result:
-    """A lower bound on the best route of `spec` (module docstring). With an incumbent `ub` the
-    pool is fixed by reduced costs and its chains are searched; it stops once the bound is within
-    `gap` of `ub`. `structure(allowed)` solves the arc model held to some arc options (stop p →
-    {(stop q, chargers)}: a chain's, or one route's) and returns (its bound, its objective if
-    better than the incumbent); without it no route is re-solved and the incumbent stays. The
-    bound is never above the incumbent (the last, if improved: `Result.value`)."""
+    """A lower bound on the best route of `spec`, never above the incumbent `ub` (the last, if improved:
+    `Result.value`). With `ub` the pool is fixed by reduced costs and its chains are searched, until the
+    bound is within `gap` of `ub`."""
+    # `structure(allowed)` solves the arc model held to some arc options (stop p → {(stop q, chargers)}:
+    # a chain's, or one route's) and returns (its bound, its objective if better than the incumbent);
+    # without it no route is re-solved and the incumbent stays
     t0 = time.perf_counter()
     t_end = t0 + time_cap
     info: dict = {}

@@ -1,4 +1,4 @@
-"""Chains of segments over a fixed set-partitioning pool (issue #3, `milp_setpart`).
+"""Chains of segments over a fixed set-partitioning pool (`pool`, after the `master`'s fixing).
 
 A route of one flexible truck is a chain of segments: start → charger → … → end, covering every
 delivery once. Over the pool left by reduced-cost fixing this module
@@ -18,13 +18,11 @@ delivery once. Over the pool left by reduced-cost fixing this module
   a bound of its own or of a level tied to it through the chain, shifted by the energies in
   between; a dynamic program over those candidates solves it exactly (`charge`);
 * **solves one chain exactly** (`exact`): given each segment's Pareto-optimal orderings
-  (`milp_setpart.segment_labels`), a branch and bound over the segments' labels with that
+  (`labels.segment_labels`), a branch and bound over the segments' labels with that
   coupled charging; unbranched segments stand at their least time, energy and requirement.
 
 The least of the coupled or exact bounds over every chain below the target (or the target itself) is a
-lower bound on every route. Measured on California 1T20S seed 0 (incumbent 51.352 h): the HiGHS
-integer master over the 15.6 k fixed segments reached 49.48 h in 57 s; the chain DP finds the
-relaxation's optimum, 50.48 h, in about 1 s.
+lower bound on every route.
 """
 from __future__ import annotations
 
@@ -36,7 +34,7 @@ import numpy as np
 
 MAX_STATES = 3_000_000  # chain states: beyond this no chain bound is claimed
 MAX_CHAINS = 20_000  # chains enumerated below a target: beyond this the enumeration gives up
-PAIRS = 2_000_000  # (state, segment) pairs per vectorised block
+PAIRS = 2_000_000  # (state, segment) pairs per vectorised block (bounds the memory of one step)
 
 
 @dataclass
@@ -51,6 +49,7 @@ class Chains:
     full: int
 
     def cost_to_go(self, m: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The least relaxed cost to the end from the states (deliveries served `m`, node `v`); inf if unknown."""
         k = m * self.W + v
         i = np.minimum(np.searchsorted(self.keys, k), len(self.keys) - 1)
         return np.where(self.keys[i] == k, self.ctg[i], np.inf)
@@ -65,10 +64,9 @@ def _pairs(m: np.ndarray, S: np.ndarray):
 
 
 def build(pool, red: np.ndarray, room: float, t_end: float = math.inf) -> Chains | None:
-    """The states reachable within `room` of reduced cost, and the exact cost-to-go of each over
-    them: every chain of relaxed cost at most LP + `room` is among them, so `best` is the
-    relaxation's optimum when it is at most LP + `room`, and LP + `room` bounds it otherwise.
-    None past MAX_STATES states or `t_end`."""
+    """The states reachable within `room` of reduced cost, with their exact cost-to-go: `best` is the
+    relaxation's optimum when it is at most LP + `room` (every such chain passes only through these states),
+    and LP + `room` bounds it otherwise. None past MAX_STATES states or `t_end`."""
     n, nc = len(pool.dels), pool.nc
     W, full, end = nc + 2, (1 << n) - 1, nc + 1
     use = red <= room + 1e-7
@@ -185,10 +183,9 @@ def coupled(pool, ks: list[int], curves, b0: float) -> float:
 
 
 def charge(E: np.ndarray, rq: np.ndarray, chargers: list[int], curves, b0: float) -> float:
-    """The least charging time of a chain whose segment j uses nominal energy E[j] and needs the
-    α-requirement rq[j] on leaving its source, charger `chargers[j]` (curve index) ending segment
-    j < J-1, starting with b0: min Σ_j φ_j(L_j) − φ_j(L_{j-1} − E_{j-1}) over L_0 = b0,
-    L_j ∈ [b_min + rq[j], cap], L_j ≥ L_{j-1} − E_{j-1}, exactly (module docstring)."""
+    """The least charging time of a chain (segment j: nominal energy E[j], α-requirement rq[j], ended for
+    j < J − 1 by charger `chargers[j]`), exactly: min Σ_j φ_j(L_j) − φ_j(L_{j-1} − E_{j-1}) over L_0 = b0,
+    L_j ∈ [b_min + rq[j], cap], L_j ≥ L_{j-1} − E_{j-1} (module docstring)."""
     J = len(E)
     if J == 1:
         return 0.0
@@ -218,12 +215,11 @@ def charge(E: np.ndarray, rq: np.ndarray, chargers: list[int], curves, b0: float
 
 def exact(labels: list[np.ndarray], chargers: list[int], curves, b0: float, cutoff: float,
           t_end: float = math.inf) -> tuple[float, list[int] | None] | None:
-    """The least cost of a chain whose segment j takes one of the labels `labels[j]` (rows:
-    driving hours, nominal energy, α-requirement of one of its orderings), if below `cutoff`:
-    branch and bound over the segments, each unbranched one at its least time, energy and
-    requirement (the charging time is non-decreasing in both, so that bounds every completion).
-    Returns (cost, the label of each segment), or (cutoff, None) if none is below it; None past
-    `t_end`."""
+    """The least cost of a chain whose segment j takes one of its labels `labels[j]` (rows: hours, nominal
+    energy, α-requirement), by branch and bound: (cost, each segment's label), (cutoff, None) if none is
+    below `cutoff`, None past `t_end`."""
+    # an unbranched segment stands at its least time, energy and requirement: the charging time is
+    # non-decreasing in both, so that bounds every completion
     J = len(labels)
     lows = np.array([lab.min(axis=0) for lab in labels])
     best, arg = cutoff, None

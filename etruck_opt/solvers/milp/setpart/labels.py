@@ -2,7 +2,6 @@
 requirement), and the arcs a chain of segments allows in the arc model."""
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -16,10 +15,9 @@ MAX_LABEL_DELIVERIES = 12  # segments ordered exactly (Pareto labels) up to this
 
 def segment_labels(ctx: Ctx, spec: TruckSpec, pool: Pool, seg: tuple[int, int, int]
                    ) -> tuple[np.ndarray, list[tuple[int, ...]]] | None:
-    """The Pareto-optimal orderings of one segment (src, snk, S): rows (driving hours, nominal
-    energy, α-requirement on leaving the source, the masks and the end's reserve included, as in
-    `segment_pool` but of one ordering each) and the orderings (delivery stop indices). None when
-    it has more than MAX_LABEL_DELIVERIES deliveries."""
+    """The Pareto-optimal orderings of segment (src, snk, S): rows (driving hours, nominal energy, α-requirement
+    on leaving the source, as in `segment_pool` but of one ordering each) and the orderings (delivery stop
+    indices). None beyond MAX_LABEL_DELIVERIES deliveries."""
     a, b, S = seg
     stops, nc = spec.stops, pool.nc
     members = [pool.dels[i] for i in range(len(pool.dels)) if (S >> i) & 1]

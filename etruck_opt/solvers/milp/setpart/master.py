@@ -1,7 +1,8 @@
 """The set-partitioning master: segments as columns, solved as an LP by column generation.
 
-Each delivery once, one segment from the start, one into the end, flow conservation at each
-charger; connectivity cuts (exact by min-cut) and subset-row cuts on delivery triplets; given an
+Rows: each delivery once, one segment from the start, one into the end, flow conservation at
+each charger. The pricing is a scan of the pool. Cuts: connectivity (a set of chargers the chain
+never enters serves nothing; exact by min-cut) and subset rows on delivery triplets. Given an
 incumbent, reduced-cost fixing removes every segment that cannot be in a better route.
 """
 from __future__ import annotations
@@ -16,15 +17,13 @@ import numpy as np
 from ..cuts import quiet_highs
 from .pool import Pool
 
-# 1T20S: 2.0–2.7 M on seeds 0, 2, 3, 5; seeds 1, 8, 9 have far more (9: 29.8 M) and are left to
-# the charge classes
 CHUNK = 8  # bits per lookup table in the pricing
 
 
 SRC_PER_ROUND = 30  # subset-row cuts added per round
 
 
-ARTIFICIAL = 1e4
+ARTIFICIAL = 1e4  # cost of the artificial columns that keep the first LPs feasible
 
 
 @dataclass(frozen=True)
@@ -112,6 +111,7 @@ class Master:
         self.in_lp[ix] = True
 
     def reduced(self, y: np.ndarray) -> np.ndarray:
+        """The reduced costs of every segment of the pool under the row duals `y` (cuts included)."""
         p, n, nc = self.pool, self.n, self.nc
         red = p.cost.copy()
         bits = (np.arange(1 << CHUNK)[:, None] >> np.arange(CHUNK)) & 1
@@ -162,11 +162,14 @@ class Master:
 
     # ------------------------------------------------------------------ cuts
     def support(self) -> list[tuple[tuple[int, int, int], float]]:
+        """The LP's segments with a positive value: ((src, snk, S), value)."""
         x = np.asarray(self.h.getSolution().col_value)
         off = self.n + 2
         return [(self.cols[j - off], float(x[j])) for j in np.flatnonzero(x > 1e-9) if j >= off]
 
     def sep_conn(self) -> list:
+        """Connectivity cuts (`_Conn`) violated at the LP point: per delivery, a min cut between the start and
+        the chargers whose segments serve it; only cuts not in the LP yet."""
         import networkx as nx
 
         n, nc = self.n, self.nc
@@ -201,6 +204,7 @@ class Master:
         return out
 
     def sep_subset_rows(self) -> list:
+        """The subset-row cuts on delivery triplets most violated at the LP point (SRC_PER_ROUND at most)."""
         sup = self.support()
         if not sup:
             return []
@@ -217,6 +221,7 @@ class Master:
         return [_SubsetRow(T) for _, T in found[:SRC_PER_ROUND]]
 
     def add_cuts(self, cuts: list) -> None:
+        """Add `cuts` as rows of the LP over its columns (nothing while it has none)."""
         if not self.cols:
             return
         a = np.array([c[0] for c in self.cols])

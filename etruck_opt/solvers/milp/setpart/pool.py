@@ -4,14 +4,18 @@ A route is cut at its charger stops into segments (start or charger → deliveri
 end). For each (source, set, last delivery) the least driving time, the least α-energy and a
 lower bound on the requirement are each minimised on their own, so every real ordering costs at
 least as much; a state survives only if some ordering meets every arrival requirement. Charging
-is telescoped per segment: segment j contributes [source is a charger]·φ_src(L_j) − [sink is a
-charger]·φ_sink(L_j − E_j), which depends on its own leaving level L_j only.
+is telescoped per segment: with L_j the level on leaving segment j's source, E_j its nominal
+energy and φ_j the curve PWL of the charger that starts it, the charging time
+Σ_j φ_j(L_j) − φ_j(L_{j-1} − E_{j-1}) regroups so that segment j contributes
+[source is a charger]·φ_src(L_j) − [sink is a charger]·φ_sink(L_j − E_j), which depends on its
+own L_j only. Dropping the coupling L_j ≥ L_{j-1} − E_{j-1}, each segment takes
+its best L_j in [b_min + req_j, cap] (the start's is b0): a relaxation, so its costs are bounds.
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,10 +25,10 @@ from ..types import TruckSpec
 MAX_DELIVERIES = 40  # bit masks in int64; the DP is the limit long before
 
 
-STATES_PER_S = 140_000  # with more time the cap grows: this many states per second of the bound's time
+STATES_PER_S = 140_000  # the state cap grows with the bound's time: this many states per second
 
 
-MAX_STATES = 3_000_000  # DP states over all sources (at least): beyond the cap no pool is built (None);
+MAX_STATES = 3_000_000  # the least cap on DP states over all sources: beyond the cap no pool is built (None)
 
 
 @dataclass
@@ -37,7 +41,7 @@ class Pool:
     S: np.ndarray
     cost: np.ndarray
     # each on its own a lower bound over the segment's orderings: driving hours, nominal energy
-    # used, α-requirement on leaving the source (for the coupled bound of `milp_chains`)
+    # used, α-requirement on leaving the source (for the coupled bound of `chains`)
     t: np.ndarray
     en: np.ndarray
     rq: np.ndarray
@@ -47,6 +51,7 @@ class Pool:
     states: int = 0
 
     def take(self, ix: np.ndarray) -> "Pool":
+        """The pool of the segments at indices `ix`."""
         return Pool(self.src[ix], self.snk[ix], self.S[ix], self.cost[ix], self.t[ix], self.en[ix], self.rq[ix],
                     self.dels, self.nc, self.const, self.states)
 
@@ -55,9 +60,11 @@ class Pool:
 
 
 def applicable(spec: TruckSpec, ctx: Ctx) -> bool:
+    """Whether the bound applies: a flexible truck that starts away from a charger, may charge, has no
+    blocked port windows, ends at a node and has 2 … MAX_DELIVERIES deliveries."""
     n = sum(1 for s in spec.stops if s.kind == "delivery")
-    return (spec.flexible and not spec.empty and spec.start_charger < 0 and not spec.blocked and len(ctx.charger_nodes) > 0
-            and 2 <= n <= MAX_DELIVERIES and spec.stops[spec.terminal].kind == "end")
+    return (spec.flexible and not spec.empty and spec.start_charger < 0 and not spec.blocked
+            and len(ctx.charger_nodes) > 0 and 2 <= n <= MAX_DELIVERIES and spec.stops[spec.terminal].kind == "end")
 
 
 def _dp(E: np.ndarray, En: np.ndarray, T: np.ndarray, e0: np.ndarray, en0: np.ndarray, t0: np.ndarray,
@@ -117,6 +124,7 @@ class Curves:
         self.cap, self.bmin = spec.cap, spec.bmin
 
     def phi(self, k: int, x: np.ndarray) -> np.ndarray:
+        """T(x) of charger k's curve, x clamped to [b_min, cap]."""
         p = self.pw[k]
         return np.interp(np.clip(x, self.bmin, self.cap), p.b, p.t)
 

@@ -1,9 +1,0 @@
-"""Shared test set-up: make tests/helpers.py importable from every test module."""
-from __future__ import annotations
-
-import sys
-from pathlib import Path
-
-HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
