@@ -7,6 +7,7 @@ loader (`instance_from_json`), i.e. through the same validation a user file gets
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -104,6 +105,14 @@ def random_instance(seed: int, trucks: int, stops: int, mode: str = "sequential"
 
     inst = generate_instance(synthetic(0), trucks, stops, mode, seed, network_path="synthetic:0")
     return inst if noise else inst.deterministic()
+
+
+def pool_of(inst, max_duration_h=None, max_trucks=None):
+    """The instance's deliveries as an unassigned pool, served from the first truck's start."""
+    t = inst.trucks[0]
+    fleet = {"start": t.start, "end": t.start, "battery_kwh": t.battery_kwh, "min_energy_kwh": t.min_energy_kwh,
+             "max_trucks": max_trucks, "max_duration_h": max_duration_h}
+    return dataclasses.replace(inst, trucks=(), deliveries_pool=t.deliveries, fleet=tuple(sorted(fleet.items())))
 
 
 def shipped(name: str):

@@ -210,9 +210,8 @@ def test_to_json_round_trip_of_curves():
 # ---------------------------------------------------------------- the simulator charges with the same curve
 
 def test_simulator_charging_follows_curve_and_stops_at_full():
-    from helpers import build, charger, instance_dict, truck
-
     from etruck_opt.sim.engine import Simulator
+    from tests.helpers import build, charger, instance_dict, truck
 
     d = instance_dict(chargers=[charger("n2", 1)], trucks=[truck("T0", "n2", ["n4"], initial=300.0)],
                       uncertainty={"enabled": False})

@@ -9,17 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import (
-    CALIFORNIA,
-    INSTANCES,
-    build,
-    charger,
-    instance_dict,
-    line_network,
-    shipped,
-    truck,
-    write_json,
-)
 
 from etruck_opt.charging import ChargingCurve
 from etruck_opt.instance import (
@@ -32,6 +21,17 @@ from etruck_opt.instance import (
 )
 from etruck_opt.network import synthetic
 from etruck_opt.uncertainty import EnergyNoise, TravelNoise, Uncertainty, UnloadingNoise
+from tests.helpers import (
+    CALIFORNIA,
+    INSTANCES,
+    build,
+    charger,
+    instance_dict,
+    line_network,
+    shipped,
+    truck,
+    write_json,
+)
 
 SETTINGS = {"1T3S": (1, 3), "5T3S": (5, 3), "10T3S": (10, 3), "30T3S": (30, 3), "50T3S": (50, 3),
             "100T3S": (100, 3), "1T20S": (1, 20)}

@@ -2,7 +2,6 @@
 import json
 
 import pytest
-from helpers import follow_plan
 
 from etruck_opt.errors import InstanceError
 from etruck_opt.instance import instance_from_json
@@ -10,6 +9,7 @@ from etruck_opt.plan import Plan, Step, TruckRoute
 from etruck_opt.policies.registry import load_policy
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.sim.runner import run_episode
+from tests.helpers import follow_plan
 
 
 def tiny(ports=1, trucks=1):

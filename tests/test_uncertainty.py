@@ -174,11 +174,10 @@ def test_unloading_time_off_and_clipped():
 
 @pytest.mark.parametrize("how", ["instance", "flag"])
 def test_deterministic_mode_uses_matrix_values(how):
-    from helpers import shipped, trace_trips
-
     from etruck_opt.policies.heuristic import FleetHeuristic
     from etruck_opt.sim.engine import Simulator
     from etruck_opt.sim.runner import run_episode
+    from tests.helpers import shipped, trace_trips
 
     inst = shipped("10T3S")
     assert inst.uncertainty.enabled

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Callable
 
 import pytest
-from helpers import ROOT, charger, instance_dict, line_network, truck, write_json
+
+from tests.helpers import ROOT, charger, instance_dict, line_network, truck, write_json
 
 PWL_OK = {"type": "piecewise_linear", "breakpoints": [[0, 0], [1, 300], [2, 400]]}
 

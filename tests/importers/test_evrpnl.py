@@ -1,7 +1,6 @@
 """E-VRP-NL importer: reads the shared benchmark at run time (skipped when it is absent)."""
 import json
 import math
-from pathlib import Path
 
 import pytest
 
@@ -13,8 +12,9 @@ from etruck_opt.importers.evrpnl import (
     read_bks_routes,
     read_evrpnl,
 )
+from tests.helpers import SHARED
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "benchmarks" / "evrpnl"
+DATA = SHARED / "benchmarks" / "evrpnl"
 INSTANCES = DATA / "instances"
 
 pytestmark = pytest.mark.skipif(not INSTANCES.is_dir(), reason=f"E-VRP-NL benchmark not found at {DATA}")

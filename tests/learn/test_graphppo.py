@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import math
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +21,7 @@ from etruck_opt.network import synthetic
 from etruck_opt.scenarios import ScenarioSource, Setting
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.sim.metrics import card_summary
+from tests.helpers import ROOT
 
 torch.set_num_threads(1)
 NET = synthetic(0)
@@ -269,7 +269,7 @@ def test_cli_train_then_simulate_with_the_policy(tmp_path, monkeypatch, capsys):
 
 # ---------------------------------------------------------------------------- the shipped checkpoints
 
-SHIPPED = sorted((Path(__file__).resolve().parents[1] / "models").glob("*.pt"))
+SHIPPED = sorted((ROOT / "models").glob("*.pt"))
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])

@@ -7,8 +7,7 @@ from etruck_opt.policies import load_policy
 from etruck_opt.policies.registry import policy_names
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.sim.runner import run_episode
-
-from helpers import ROOT
+from tests.helpers import ROOT
 
 
 def test_every_planner_is_a_policy():

@@ -8,13 +8,13 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
-from helpers import ROOT, build, queue_instance, random_instance, shipped, trace_trips
 
 from etruck_opt.policies.base import Decision
 from etruck_opt.policies.heuristic import FleetHeuristic
 from etruck_opt.policies.random_feasible import RandomFeasible
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.sim.runner import run_episode
+from tests.helpers import ROOT, build, queue_instance, random_instance, shipped, trace_trips
 
 
 def _row(m) -> dict:

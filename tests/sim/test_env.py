@@ -7,7 +7,6 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-from helpers import build, queue_instance, random_instance, shipped
 
 from etruck_opt.generate import generate_instance
 from etruck_opt.network import synthetic
@@ -15,6 +14,7 @@ from etruck_opt.policies.base import Decision
 from etruck_opt.policies.heuristic import FleetHeuristic
 from etruck_opt.sim.engine import FAILED
 from etruck_opt.sim.env import ENV_ID, EtruckEnv
+from tests.helpers import build, queue_instance, random_instance, shipped
 
 
 def _mask_of(sim) -> np.ndarray:
@@ -215,7 +215,7 @@ def test_maskable_ppo_learns_briefly():
 
 
 def test_terminal_step_at_the_step_limit_is_terminated_not_truncated():
-    from helpers import instance_dict
+    from tests.helpers import instance_dict
 
     inst = build(instance_dict(uncertainty={"enabled": False}))  # one truck
     inst = dataclasses.replace(inst, decision=dataclasses.replace(inst.decision, max_steps=1))

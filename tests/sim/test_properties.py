@@ -16,8 +16,6 @@ import os
 import random
 
 import pytest
-from helpers import (build, charger, instance_dict, line_network, queue_instance, random_instance, trace_trips,
-                     truck)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -27,6 +25,16 @@ from etruck_opt.policies.random_feasible import RandomFeasible
 from etruck_opt.sim.actions import CHARGE, NAV_CHARGER, NAV_DELIVERY, NAV_END
 from etruck_opt.sim.engine import DONE, FAILED, PENDING, WAITING, Simulator
 from etruck_opt.sim.metrics import EpisodeMetrics
+from tests.helpers import (
+    build,
+    charger,
+    instance_dict,
+    line_network,
+    queue_instance,
+    random_instance,
+    trace_trips,
+    truck,
+)
 
 EPS = 1e-9
 EXAMPLES = int(os.environ.get("ETRUCK_PROPERTY_EXAMPLES", "30"))
@@ -366,7 +374,8 @@ def test_downhill_energy_is_capped_and_overrides_apply():
 
 
 def test_max_duration_exceeded_is_not_a_success():
-    d = instance_dict(trucks=[truck("T0", "n0", ["n1"], max_duration_h=0.5), truck("T1", "n0", ["n1"], max_duration_h=2.0)],
+    d = instance_dict(trucks=[truck("T0", "n0", ["n1"], max_duration_h=0.5),
+                              truck("T1", "n0", ["n1"], max_duration_h=2.0)],
                       uncertainty={"enabled": False})
     sim = run_checked(_unlimited_steps(build(d)), "heuristic", 0)
     late, fine = sim.metrics().trucks

@@ -72,3 +72,33 @@ def test_infeasible_route_and_polish():
     plan = solve_instance(inst, time_limit=30)
     pol = polish_plan(inst, plan)
     assert pol.predicted_totals()["total_time_h"] == pytest.approx(plan.predicted_totals()["total_time_h"], rel=1e-6)
+
+
+def test_solve_with_polish_is_never_worse_and_replays_exactly():
+    """`solve_instance(..., polish=True)`: the cvxpy charge amounts on the planner's routes; the
+    plan's predicted total never grows, and the simulator (noise off) reproduces the plan."""
+    from etruck_opt.instance import load_instance
+    from etruck_opt.plan import PlanFollower
+    from etruck_opt.sim.engine import Simulator
+    from etruck_opt.sim.runner import run_episode
+
+    inst = load_instance("instances/1T3S.json")
+    for method in ("nn2opt", "milp"):
+        plain = solve_instance(inst, method, time_limit=30)
+        pol = solve_instance(inst, method, time_limit=30, polish=True)
+        assert pol.status == plain.status and "polish" in dict(pol.info)
+        total = pol.predicted_totals()["total_time_h"]
+        assert total <= plain.predicted_totals()["total_time_h"] + 1e-9
+        assert pol.objective == pytest.approx(total, rel=1e-12)
+        row = run_episode(Simulator(inst.deterministic()), PlanFollower(pol), seed=0).row()
+        assert row["success"] == 1.0
+        assert row["total_time_h"] == pytest.approx(total, abs=1e-6)
+
+
+def test_polish_refuses_discrete_plans():
+    from etruck_opt.errors import SolverError
+    from etruck_opt.instance import load_instance
+
+    inst = load_instance("instances/1T3S.json")
+    with pytest.raises(SolverError, match="polish"):
+        solve_instance(inst, "milp", time_limit=30, discrete=True, polish=True)

@@ -1,15 +1,12 @@
 """Heuristic planners (nn2opt, nn2opt+, ortools, construct): feasible plans that the simulator
-executes exactly as predicted with noise off; OR-Tools' time limit; clear infeasibility; the pool."""
+executes exactly as predicted with noise off; clear infeasibility; the pool."""
 from __future__ import annotations
 
-import dataclasses
-import time
-
 import pytest
-from helpers import build, charger, follow_plan, instance_dict, line_network, random_instance, truck
 
 from etruck_opt.solvers import METHODS, solve_instance
-from etruck_opt.solvers.heuristics import Problem, RouteCost, assign_routes, ortools_orders, solve_routing, tsp
+from etruck_opt.solvers.heuristics import assign_routes
+from tests.helpers import build, charger, follow_plan, instance_dict, line_network, pool_of, random_instance, truck
 
 METHOD_NAMES = ("nn2opt", "nn2opt+", "ortools", "construct")
 
@@ -33,12 +30,6 @@ def assert_executes_as_predicted(inst, plan):
 
 
 @pytest.fixture(scope="module")
-def flexible_1t6s():
-    """One truck, six deliveries in free order, back to the depot; the generator's CCCV chargers."""
-    return random_instance(3, 1, 6, "flexible", noise=False)
-
-
-@pytest.fixture(scope="module")
 def charging_line():
     """A 6-node line, 1-port chargers at n2 and n3; the battery does not cover the tour without charging."""
     d = instance_dict(network=line_network(6, hop_kwh=50.0), chargers=[charger("n2", 1), charger("n3", 1)],
@@ -46,14 +37,6 @@ def charging_line():
                                     order="flexible", end="n0")],
                       uncertainty={"enabled": False})
     return build(d)
-
-
-def pool_of(inst, max_duration_h=None, max_trucks=None):
-    """The instance's deliveries as an unassigned pool, served from the first truck's start."""
-    t = inst.trucks[0]
-    fleet = {"start": t.start, "end": t.start, "battery_kwh": t.battery_kwh, "min_energy_kwh": t.min_energy_kwh,
-             "max_trucks": max_trucks, "max_duration_h": max_duration_h}
-    return dataclasses.replace(inst, trucks=(), deliveries_pool=t.deliveries, fleet=tuple(sorted(fleet.items())))
 
 
 def test_registered():
@@ -85,25 +68,6 @@ def test_improved_variants_no_worse_than_paper(flexible_1t6s):
     assert ort.objective <= plus.objective + 1e-6
 
 
-def test_route_cost_is_a_feasible_plan(flexible_1t6s):
-    """The label DP's cost of an order is achievable, so the exact MILP does at least as well
-    (α = 1, where both count the same energies)."""
-    inst = dataclasses.replace(flexible_1t6s, decision=dataclasses.replace(flexible_1t6s.decision, alpha=1.0))
-    t = inst.trucks[0]
-    idx = inst.network.index
-    seq = [idx[d] for d in t.deliveries]
-    ev = RouteCost(inst, t.battery_kwh, t.min_energy_kwh)
-    dp = ev.cost(idx[t.start], seq, idx[t.end], t.initial_energy_kwh, t.max_duration_h)
-    fixed = dataclasses.replace(inst, trucks=(dataclasses.replace(t, order="sequential"),))
-    milp = solve_instance(fixed, "milp", mode="sequential", time_limit=20.0)
-    assert milp.status == "optimal"
-    # both charge the α-scaled energies: compare with the MILP's model objective (drive + charge)
-    drive_charge = milp.objective - milp.predicted_totals()["unloading_time_h"]
-    assert drive_charge <= dp + 1e-6
-    assert dp <= drive_charge + 0.02 * drive_charge + 0.05  # a grid of 200 levels: close to optimal
-    assert ev.lower_bound(idx[t.start], seq, idx[t.end]) <= dp + 1e-9
-
-
 def test_pool_construction_serves_every_delivery(flexible_1t6s):
     inst = pool_of(random_instance(5, 1, 10, "flexible", noise=False), max_duration_h=30.0)
     plan = solve_instance(inst, "construct", time_limit=5.0)
@@ -128,21 +92,6 @@ def test_pool_methods_execute(method):
     served = sorted(s.node for r in plan.routes for s in r.steps if s.kind == "unload")
     assert served == sorted(inst.deliveries_pool)
     assert_executes_as_predicted(assign_routes(inst, plan), plan)
-
-
-def test_ortools_respects_time_limit():
-    inst = pool_of(random_instance(7, 1, 12, "flexible", noise=False), max_duration_h=40.0)
-    limit = 4.0
-    t0 = time.perf_counter()
-    plan = solve_instance(inst, "ortools", time_limit=limit)
-    wall = time.perf_counter() - t0
-    assert plan.status == "feasible", plan.reason
-    assert plan.runtime_s <= 1.10 * limit
-    assert wall <= 1.10 * limit
-    t0 = time.perf_counter()
-    res = solve_routing(inst, 1.0)
-    assert time.perf_counter() - t0 <= 1.10 * 1.0 + 0.2  # (model building included)
-    assert res.runtime_s <= 1.10 * 1.0 + 0.2
 
 
 def _unreachable():
@@ -177,38 +126,3 @@ def test_max_duration_infeasible():
     for method in ("ortools", "nn2opt+"):
         plan = solve_instance(build(d), method, time_limit=2.0)
         assert plan.status == "infeasible" and "max_duration_h" in plan.reason
-
-
-def test_tsp_helpers():
-    m = [[0, 2, 9, 10], [1, 0, 6, 4], [15, 7, 0, 8], [6, 3, 12, 0]]
-    nn = tsp.nearest_neighbour(m, 0, [1, 2, 3])
-    assert sorted(nn) == [1, 2, 3]
-    best = tsp.nn_2opt(m, 0, [1, 2, 3], 0)
-    assert tsp.tour_cost(m, 0, best, 0) <= tsp.tour_cost(m, 0, nn, 0)
-    oo = tsp.or_opt(m, 0, best, 0)
-    assert tsp.tour_cost(m, 0, oo, 0) <= tsp.tour_cost(m, 0, best, 0)
-    assert sorted(oo) == [1, 2, 3]
-
-
-def test_problem_units_of_pool():
-    inst = pool_of(random_instance(5, 1, 10, "flexible", noise=False), max_trucks=3)
-    prob = Problem(inst)
-    assert len(prob.pool_units) == 3 and all(u.pool for u in prob.units)
-
-
-def _orders(plan):
-    return {r.truck: [s.node for s in r.steps if s.kind == "unload"] for r in plan.routes}
-
-
-@pytest.mark.parametrize("pooled", (False, True))
-def test_ortools_orders_are_the_planners_orders(pooled, flexible_1t6s):
-    """The order layer alone gives the delivery orders that the "ortools" planner then charges."""
-    inst = pool_of(random_instance(5, 1, 10, "flexible", noise=False), max_duration_h=30.0) if pooled else flexible_1t6s
-    plan = solve_instance(inst, "ortools", time_limit=3.0)
-    found = ortools_orders(inst, time_limit=3.0)
-    assert plan.status == "feasible" and found.ok, (plan.reason, found.reason)
-    names = inst.network.nodes
-    orders = {u.veh.label: [names[c] for c in r] for u, r in zip(found.prob.units, found.routes) if r}
-    assert orders == _orders(plan)
-    assert dict(plan.info)["search_h"] == pytest.approx(found.info["search_h"])
-

@@ -1,13 +1,11 @@
 """The set-partitioning bound of a flexible truck (`solvers.milp.setpart`): a valid lower bound
-of the arc model's optimum on far-charger instances (the references of test_milp_segments: the
+of the arc model's optimum on far-charger instances (the references of far_chargers: the
 arc model alone, solved to optimality), tight enough to matter, and the integer master over the
 fixed pool proves the optimum."""
 import numpy as np
 import pytest
 
-from test_milp_segments import _cluster, _reference, _spec, _strip
-
-CASES = [(_cluster, (5, 7, 210.0)), (_cluster, (2, 7, 210.0)), (_cluster, (0, 9, 230.0)), (_strip, (3,))]
+from tests.solvers.milp.far_chargers import CASES, cluster, reference, route_segments, strip, truck_spec
 
 
 @pytest.mark.parametrize("make,args", CASES)
@@ -15,8 +13,8 @@ def test_lp_bound_is_valid_and_tight(make, args):
     from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = make(*args)
-    opt = _reference(inst).objective
-    ctx, spec, _ = _spec(inst)
+    opt = reference(inst).objective
+    ctx, spec, _ = truck_spec(inst)
     r = setpart_bound(ctx, spec, None, 60.0)
     assert r.bound is not None
     assert r.bound <= opt * (1 + 1e-6) + 1e-6
@@ -31,27 +29,11 @@ def test_integer_master_proves_the_optimum(make, args):
     from etruck_opt.solvers.milp.setpart import setpart_bound
 
     inst = make(*args)
-    opt = _reference(inst).objective
-    ctx, spec, _ = _spec(inst)
+    opt = reference(inst).objective
+    ctx, spec, _ = truck_spec(inst)
     r = setpart_bound(ctx, spec, opt, 60.0, gap=0.0)
     assert r.bound <= opt * (1 + 1e-9) + 1e-9
     assert r.bound >= opt * (1 - 1e-3)
-
-
-def route_segments(inst, plan, ctx, spec, pool) -> list[tuple[int, int, int]]:
-    """A plan's route cut at its charges: (source, sink, delivery bits) in the pool's numbering."""
-    bit = {spec.stops[p].node: i for i, p in enumerate(pool.dels)}
-    ch = {int(c): k + 1 for k, c in enumerate(ctx.charger_nodes)}
-    pieces, src, S = [], 0, 0
-    for step in plan.routes[0].steps:
-        v = inst.network.index[step.node]
-        if step.kind == "charge":
-            pieces.append((src, ch[v], S))
-            src, S = ch[v], 0
-        elif step.kind == "unload":
-            S |= 1 << bit[v]
-    pieces.append((src, pool.nc + 1, S))
-    return pieces
 
 
 def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
@@ -59,10 +41,10 @@ def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
     the pieces sum to at most the route's objective (driving + charging + unloading)."""
     from etruck_opt.solvers.milp.setpart.pool import segment_pool
 
-    inst = _strip(3)
-    ref = _reference(inst)
+    inst = strip(3)
+    ref = reference(inst)
     assert ref.predicted_totals()["charging_sessions"] == 2
-    ctx, spec, _ = _spec(inst)
+    ctx, spec, _ = truck_spec(inst)
     pool = segment_pool(ctx, spec)
     names = inst.network.nodes
     pieces = route_segments(inst, ref, ctx, spec, pool)
@@ -77,11 +59,11 @@ def test_pool_holds_the_optimal_routes_segments_at_no_more_than_their_cost():
 
 def test_not_applicable_gives_no_bound():
     from etruck_opt.solvers.milp.context import Ctx
-    from etruck_opt.solvers.milp.types import Settings
-    from etruck_opt.solvers.milp.specs import sequential_spec
     from etruck_opt.solvers.milp.setpart import setpart_bound
+    from etruck_opt.solvers.milp.specs import sequential_spec
+    from etruck_opt.solvers.milp.types import Settings
 
-    inst = _cluster(5, 7, 210.0)
+    inst = cluster(5, 7, 210.0)
     ctx = Ctx(inst, Settings())
     spec, _ = sequential_spec(ctx, 0)
     r = setpart_bound(ctx, spec, None, 5.0)
@@ -91,8 +73,8 @@ def test_not_applicable_gives_no_bound():
 def test_solve_uses_it_and_stays_optimal(monkeypatch):
     """Nine deliveries and ≥ 60 s: the driver runs the set-partitioning bound first; the plan is the
     optimum."""
-    from etruck_opt.solvers.milp import charge_classes as milp_classes
     from etruck_opt.solvers import solve_instance
+    from etruck_opt.solvers.milp import charge_classes as milp_classes
 
     calls = []
     real = milp_classes.setpart_bound
@@ -102,8 +84,8 @@ def test_solve_uses_it_and_stays_optimal(monkeypatch):
         return calls[-1]
 
     monkeypatch.setattr(milp_classes, "setpart_bound", spy)
-    inst = _cluster(0, 9, 230.0)
-    ref = _reference(inst)
+    inst = cluster(0, 9, 230.0)
+    ref = reference(inst)
     plan = solve_instance(inst, "milp", time_limit=90, mip_gap=1e-6)
     assert len(calls) == 1 and calls[0].bound is not None
     assert plan.status == "optimal"
@@ -116,8 +98,8 @@ def test_state_cap_gives_no_bound(monkeypatch):
     from etruck_opt.solvers.milp.setpart import bound as milp_setpart
     from etruck_opt.solvers.milp.setpart import setpart_bound
 
-    inst = _cluster(5, 7, 210.0)
-    ctx, spec, _ = _spec(inst)
+    inst = cluster(5, 7, 210.0)
+    ctx, spec, _ = truck_spec(inst)
     monkeypatch.setattr(milp_setpart, "MAX_STATES", 50)
     monkeypatch.setattr(milp_setpart, "STATES_PER_S", 0)
     r = setpart_bound(ctx, spec, None, 5.0)
@@ -145,9 +127,9 @@ def test_chains_find_the_optimum_from_a_poor_incumbent(monkeypatch, label_cap):
     from etruck_opt.solvers.milp.setpart import labels, setpart_bound
 
     monkeypatch.setattr(labels, "MAX_LABEL_DELIVERIES", label_cap)
-    inst = _cluster(0, 9, 230.0)
-    opt = _reference(inst).objective
-    ctx, spec, _ = _spec(inst)
+    inst = cluster(0, 9, 230.0)
+    opt = reference(inst).objective
+    ctx, spec, _ = truck_spec(inst)
     r = setpart_bound(ctx, spec, 1.2 * opt, 120.0, gap=1e-6, structure=_structure(ctx, spec))
     assert r.value == pytest.approx(opt, rel=1e-5)
     assert opt * (1 - 1e-3) <= r.bound <= opt * (1 + 1e-6) + 1e-6
@@ -160,8 +142,8 @@ def test_state_cap_grows_with_the_time(monkeypatch):
     from etruck_opt.solvers.milp.setpart import bound as milp_setpart
     from etruck_opt.solvers.milp.setpart import setpart_bound
 
-    inst = _cluster(5, 7, 210.0)
-    ctx, spec, _ = _spec(inst)
+    inst = cluster(5, 7, 210.0)
+    ctx, spec, _ = truck_spec(inst)
     monkeypatch.setattr(milp_setpart, "MAX_STATES", 50)
     monkeypatch.setattr(milp_setpart, "STATES_PER_S", 10 ** 6)
     r = setpart_bound(ctx, spec, None, 5.0)

@@ -1,19 +1,18 @@
-"""Chains of the set-partitioning pool (`solvers.milp_chains`) and the exact orderings of one
-segment (`milp_setpart.segment_labels`), each against a brute force on small instances."""
+"""Chains of the set-partitioning pool (`solvers.milp.setpart.chains`) and the exact orderings of one
+segment (`solvers.milp.setpart.labels.segment_labels`), each against a brute force on small instances."""
 import itertools
 import math
 
 import numpy as np
 import pytest
 
-from test_milp_segments import _cluster, _reference, _spec, _strip
-from test_milp_setpart import route_segments
+from tests.solvers.milp.far_chargers import cluster, reference, route_segments, strip, truck_spec
 
 
 def _pool(inst):
     from etruck_opt.solvers.milp.setpart.pool import Curves, segment_pool
 
-    ctx, spec, _ = _spec(inst)
+    ctx, spec, _ = truck_spec(inst)
     return ctx, spec, segment_pool(ctx, spec), Curves(ctx, spec)
 
 
@@ -37,7 +36,7 @@ def test_charge_is_the_least_charging_time_of_a_chain(seed):
     """The candidate DP is never above a fine grid search, and within the grid's resolution of it."""
     from etruck_opt.solvers.milp.setpart.chains import charge
 
-    _, spec, _, curves = _pool(_strip(3))
+    _, spec, _, curves = _pool(strip(3))
     rng = np.random.default_rng(seed)
     J = 3 if seed % 2 else 2
     span = curves.cap - curves.bmin
@@ -61,7 +60,7 @@ def test_chain_dp_finds_the_relaxations_optimum():
     a target lists chains in order, each of its cost, the least being the optimum."""
     from etruck_opt.solvers.milp.setpart import chains as milp_chains
 
-    _, _, pool, _ = _pool(_cluster(5, 7, 210.0))
+    _, _, pool, _ = _pool(cluster(5, 7, 210.0))
     n, nc = len(pool.dels), pool.nc
     full, end = (1 << n) - 1, nc + 1
     red = np.zeros(len(pool))
@@ -115,7 +114,7 @@ def test_segment_labels_are_the_pareto_orderings(src_is_start):
     """Every feasible ordering of a segment is dominated by a label, and every label is an ordering."""
     from etruck_opt.solvers.milp.setpart.labels import segment_labels
 
-    ctx, spec, pool, _ = _pool(_cluster(5, 7, 210.0))
+    ctx, spec, pool, _ = _pool(cluster(5, 7, 210.0))
     pick = ((pool.src == 0) & (pool.snk == 1)) if src_is_start else ((pool.src == 1) & (pool.snk == pool.nc + 1))
     k = np.flatnonzero(pick)[np.argmax(np.bitwise_count(pool.S[pick]))]
     a, b, S = int(pool.src[k]), int(pool.snk[k]), int(pool.S[k])
@@ -137,7 +136,7 @@ def test_segment_labels_are_the_pareto_orderings(src_is_start):
 def test_exact_is_the_least_label_combination():
     from etruck_opt.solvers.milp.setpart.chains import charge, exact
 
-    _, spec, _, curves = _pool(_strip(3))
+    _, spec, _, curves = _pool(strip(3))
     rng = np.random.default_rng(4)
     span = curves.cap - curves.bmin
     labels = [np.c_[rng.uniform(1, 3, 4), rng.uniform(0.2, 0.7, 4) * span, rng.uniform(0.1, 0.6, 4) * span]
@@ -159,13 +158,13 @@ def test_held_to_the_optimal_routes_chain_the_arc_model_finds_the_optimum():
     """`allowed_arcs` of the reference route's chain and `Model.solve_restricted`: the restricted arc
     model's optimum is the reference optimum; the chain's exact cost over Pareto orderings
     (driving + charging + the route's constant) is at most it and its coupled bound below that."""
-    from etruck_opt.solvers.milp.setpart import chains as milp_chains
     from etruck_opt.solvers.milp.arc_model import Model
-    from etruck_opt.solvers.milp.types import Settings
+    from etruck_opt.solvers.milp.setpart import chains as milp_chains
     from etruck_opt.solvers.milp.setpart.labels import allowed_arcs, segment_labels
+    from etruck_opt.solvers.milp.types import Settings
 
-    inst = _strip(3)
-    ref = _reference(inst)
+    inst = strip(3)
+    ref = reference(inst)
     ctx, spec, pool, curves = _pool(inst)
     segs = route_segments(inst, ref, ctx, spec, pool)
     allowed = allowed_arcs(spec, pool, segs)
