@@ -11,9 +11,9 @@ deliveries first get the set-partitioning bound (`setpart`), which floors the cl
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
+from ..core.deadline import Deadline
 from ..core.result import SolveResult
 from .budget import CHAIN_S, DFJ_SEG_SHARE, INC_SHARE, SEG_ORDER_S, SETPART_MIN_S, SETPART_SHARE
 from .context import Ctx
@@ -87,8 +87,8 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
     and at least m + 1 (its relaxed extra charges are what undercut). The bound is the least of
     the classes' bounds (a class with no route below the cutoff is bounded by it). `arc` holds
     the best route on return (for `extract`)."""
-    t_end = time.perf_counter() + time_left
-    r_inc = arc.solve_order(hints, max(0.1, min(INC_SHARE * time_left, t_end - time.perf_counter())))
+    budget = Deadline(time_left)
+    r_inc = arc.solve_order(hints, max(0.1, min(INC_SHARE * time_left, budget.left())))
     if r_inc.has_solution:
         best_obj = r_inc.objective
         legs = arc.extract()[0].legs
@@ -107,7 +107,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
             nonlocal best_obj, best_arcs, saved
             cutoff = best_obj
             r2 = arc.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()),
-                                      max(0.5, min(CHAIN_S, t_end - time.perf_counter())), cutoff=cutoff + 1e-6)
+                                      max(0.5, min(CHAIN_S, budget.left())), cutoff=cutoff + 1e-6)
             if r2.objective is not None and r2.objective < best_obj - 1e-9:
                 best_obj, saved = r2.objective, saved_values(arc)
                 best_arcs = arc.extract()[0].arcs()
@@ -123,23 +123,23 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         info.append(("setpart", spr.info))
         if sp_bound is not None and best_obj - sp_bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9:
             return SolveResult("optimal", best_obj, min(best_obj, sp_bound),
-                               time_left - max(0.0, t_end - time.perf_counter()), "setpart", tuple(info))
+                               time_left - max(0.0, budget.left()), "setpart", tuple(info))
     queue = [(m, False) for m in range(k_min, m_inc + 1)] + [(max(1, k_min, m_inc + 1), True)]
     got: dict[tuple[int, bool], float | None] = {}
     split: dict[int, float] = {}  # tail m split into exact m + tail m + 1: its own bound, as a floor
     while queue:
         m, tail = queue.pop(0)
-        share = max(0.0, t_end - time.perf_counter() - SEG_ORDER_S) / (len(queue) + 1)
+        share = max(0.0, budget.left() - SEG_ORDER_S) / (len(queue) + 1)
         if share < 0.2:
             got[(m, tail)] = None
             info.append((m, tail, "skipped", None, None))
             continue
-        t_cls = time.perf_counter() + share
+        cls_budget = Deadline(share)
         seg = SegmentModel(ctx, spec, m, settings, k_min=m, tail=tail)
         lp = seg_cuts(seg, DFJ_SEG_SHARE * share).lp
         warm = bool(legs) and not tail and m == m_inc and warm_start(seg, legs, min(2.0, 0.2 * share))
         cutoff = best_obj + 1e-6 if best_obj < math.inf else None
-        r = seg.run(max(0.1, t_cls - time.perf_counter()), warm=warm, cutoff=cutoff)
+        r = seg.run(max(0.1, cls_budget.left()), warm=warm, cutoff=cutoff)
         if r.status == "infeasible":
             b = best_obj
         else:
@@ -153,7 +153,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         arcs = list(zip([0] + order, order + [spec.terminal]))
         if r.objective is not None and r.objective < best_obj - 1e-7 and arcs != best_arcs and \
                 sorted(order) == dels:
-            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, t_end - time.perf_counter())))
+            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, budget.left())))
             if r2.has_solution and r2.objective < best_obj - 1e-9:
                 best_obj, best_arcs = r2.objective, arcs
                 saved = saved_values(arc)
@@ -161,7 +161,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
                 restore_values(saved)
         # a tail whose relaxed detours undercut the incumbent: one more explicit charge
         if tail and b is not None and b < best_obj * (1 - settings.mip_gap) and m < MAX_SEG_J and \
-                t_end - time.perf_counter() > 2 * SEG_ORDER_S:
+                budget.left() > 2 * SEG_ORDER_S:
             split[m] = b
             queue += [(m, False), (m + 1, True)]
 
@@ -176,12 +176,12 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
     bound = min(b for b in bounds) if bounds and all(b is not None for b in bounds) else None
     if best_arcs is None:  # no route: infeasible when every class is, else the arc model's own search
         if bound == math.inf:
-            return SolveResult("infeasible", None, None, time_left - max(0.0, t_end - time.perf_counter()),
+            return SolveResult("infeasible", None, None, time_left - max(0.0, budget.left()),
                                "segments", tuple(info))
-        return arc.solve(max(0.5, t_end - time.perf_counter()), hints=None)
+        return arc.solve(max(0.5, budget.left()), hints=None)
     if sp_bound is not None:
         bound = sp_bound if bound is None else max(bound, sp_bound)
     bound = None if bound is None else min(best_obj, bound)
     gap_ok = bound is not None and best_obj - bound <= settings.mip_gap * max(1e-9, abs(best_obj)) + 1e-9
     return SolveResult("optimal" if gap_ok else "feasible", best_obj, bound,
-                       time_left - max(0.0, t_end - time.perf_counter()), "segments", tuple(info))
+                       time_left - max(0.0, budget.left()), "segments", tuple(info))
