@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InstanceError
+from .util import read_json
 from .validate import check_schema
 
 
@@ -138,8 +139,6 @@ _CACHE: dict[tuple[str, float], Network] = {}
 
 def load_network_ref(path: str | os.PathLike, source: Any = None) -> Network:
     """Load a network file or California-format directory once per process (cached by path, mtime)."""
-    import json
-
     path = Path(path).resolve()
     if not path.exists():
         raise InstanceError(source or path, "network.path", f"{path} does not exist")
@@ -151,10 +150,7 @@ def load_network_ref(path: str | os.PathLike, source: Any = None) -> Network:
 
         d = read_california(path)
     else:
-        try:
-            d = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InstanceError(path, "(file)", f"not a readable network JSON file ({exc})") from None
+        d = read_json(path)
         check_schema(d, path, "network")
     net = network_from_json(d, path, "network")
     _CACHE[key] = net

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from typing import TYPE_CHECKING
 
@@ -13,8 +14,36 @@ if TYPE_CHECKING:
 EXIT_BAD_INPUT = 2
 
 
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """`--help` shows every option's default, also of options without help text; not None, nor the
+    False of a flag."""
+
+    def _format_action(self, action: argparse.Action) -> str:
+        if not action.help and _shows_default(action):
+            action = copy.copy(action)
+            action.help = "default: %(default)s"
+        return super()._format_action(action)
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if _shows_default(action):
+            return super()._get_help_string(action)
+        return action.help or ""
+
+
+def _shows_default(action: argparse.Action) -> bool:
+    if action.default is None or action.default is argparse.SUPPRESS or not action.option_strings:
+        return False
+    return not (action.nargs == 0 and isinstance(action.default, bool))  # flags: store_true / store_false
+
+
 class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr and exit code 2 (the error contract)."""
+    """An argument parser whose errors are one line on stderr and exit code 2 (the error contract), and
+    whose `--help` shows the defaults (every subparser made with `parser_class=OneLineParser` too)."""
+
+    def __init__(self, *args, **kwargs):
+        if kwargs.get("formatter_class") in (None, argparse.ArgumentDefaultsHelpFormatter):
+            kwargs["formatter_class"] = DefaultsHelpFormatter  # the same, without "default: None"
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:
         sys.stderr.write(f"{self.prog}: arguments: {message}\n")

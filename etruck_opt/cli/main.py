@@ -10,6 +10,7 @@ import argparse
 import sys
 from typing import Callable
 
+from .. import __version__
 from ..errors import InstanceError, SolverError
 from . import evaluate, generalize, generate, import_cmd, plot, report, simulate, solve, train, validate
 from .args import EXIT_BAD_INPUT, OneLineParser
@@ -21,6 +22,7 @@ VERBS = (generate, validate, import_cmd, simulate, solve, train, evaluate, repor
 def build_parser() -> argparse.ArgumentParser:
     """The `etruck` parser with one subcommand per verb module."""
     parser = OneLineParser(prog="etruck", description="Electric-truck fleet routing and charging under uncertainty.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="verb", required=True, parser_class=OneLineParser)
     for verb in VERBS:
         verb.register(sub)

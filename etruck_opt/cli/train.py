@@ -6,6 +6,10 @@
 After training, the shipped weights (GraphPPO: the best on the validation seeds) are evaluated on
 `--test-scenarios` held-out scenarios (seeds 0..n−1, as `etruck simulate --seed 0`) beside the
 fleet heuristic, and the figures go into the JSON card next to the checkpoint.
+
+Training stops at the first whole rollout that reaches `--steps`: GraphPPO finishes the episode
+each environment is in (the last rollout is sized to what is left), PPO / MaskPPO train whole SB3
+rollouts of 2048 steps. The steps actually trained are printed and written in the card.
 """
 from __future__ import annotations
 
@@ -15,42 +19,52 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import InstanceError
+from ..learn.config import PPOConfig
 
 if TYPE_CHECKING:
     from ..learn.held_out import HeldOutEvaluation
     from ..scenarios import Setting
 
 
+# NetConfig's defaults (learn/graph_net.py imports torch, the parser must not); a test keeps them equal
+NET_DEFAULTS = {"hidden": 48, "layers": 2}
+
+
 def register(sub) -> None:
     """Add the `train` verb."""
     p = sub.add_parser("train", help="train a learned policy: graphppo | ppo | maskppo")
-    p.add_argument("--method", choices=["graphppo", "ppo", "maskppo"], default="graphppo")
+    p.add_argument("--method", choices=["graphppo", "ppo", "maskppo"], default="graphppo",
+                   help="GraphPPO, or the SB3 baselines on the flat observation")
     p.add_argument("--setting", help="NTSS, e.g. 10T3S (1T20S implies flexible order)")
     p.add_argument("--settings", help="several settings, comma-separated: one mixed policy (graphppo)")
     p.add_argument("--mode", choices=["sequential", "flexible"], help="override the order mode")
     p.add_argument("--network", default="synthetic", help="synthetic[:SEED] | DIR (California format) | FILE")
-    p.add_argument("--steps", type=int, required=True, help="total environment steps (decisions)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, required=True,
+                   help="total environment steps (decisions); training stops at the first whole rollout that "
+                        "reaches them (graphppo: each environment finishes its episode; ppo/maskppo: rollouts "
+                        "of 2048 steps), and says how many it took")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights and of the training scenarios")
     p.add_argument("-o", "--output", required=True, help="checkpoint path, e.g. models/graphppo-10T3S.pt")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint at -o up to --steps")
     p.add_argument("--log", help="CSV of the training curve (default: beside the checkpoint)")
     p.add_argument("--test-scenarios", type=int, default=100, help="held-out scenarios for the card (0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
-    g = p.add_argument_group("graphppo")
-    g.add_argument("--envs", type=int, help="environments stepped together (default 64)")
-    g.add_argument("--rollout", type=int, help="decisions per environment per rollout (default 64)")
-    g.add_argument("--epochs", type=int)
-    g.add_argument("--minibatch", type=int)
-    g.add_argument("--lr", type=float)
-    g.add_argument("--gamma", type=float)
-    g.add_argument("--ent-coef", type=float)
-    g.add_argument("--credit", choices=["truck", "fleet"],
-                   help="per-truck decision chains (default) or the paper's fleet reward")
-    g.add_argument("--hidden", type=int)
-    g.add_argument("--layers", type=int)
-    g.add_argument("--eval-every", type=int, help="steps between validations / checkpoints")
-    g.add_argument("--eval-scenarios", type=int, help="validation scenarios per setting")
+    p.add_argument("--threads", type=int, default=1, help="torch threads for training (evaluation uses one)")
+    c = PPOConfig
+    g = p.add_argument_group("graphppo (a resumed run keeps its checkpoint's values)")
+    g.add_argument("--envs", type=int, default=c.n_envs, help="environments stepped together")
+    g.add_argument("--rollout", type=int, default=c.n_steps, help="decisions per environment per rollout")
+    g.add_argument("--epochs", type=int, default=c.epochs, help="PPO epochs per rollout")
+    g.add_argument("--minibatch", type=int, default=c.minibatch, help="decisions per gradient step")
+    g.add_argument("--lr", type=float, default=c.lr, help="Adam learning rate")
+    g.add_argument("--gamma", type=float, default=c.gamma, help="discount per decision")
+    g.add_argument("--ent-coef", type=float, default=c.ent_coef, help="entropy bonus")
+    g.add_argument("--credit", choices=["truck", "fleet"], default=c.credit,
+                   help="per-truck decision chains or the paper's fleet reward")
+    g.add_argument("--hidden", type=int, default=NET_DEFAULTS["hidden"], help="node embedding size")
+    g.add_argument("--layers", type=int, default=NET_DEFAULTS["layers"], help="message-passing layers")
+    g.add_argument("--eval-every", type=int, default=c.eval_every, help="steps between validations / checkpoints")
+    g.add_argument("--eval-scenarios", type=int, default=c.eval_scenarios, help="validation scenarios per setting")
     p.set_defaults(run=run)
 
 
@@ -69,18 +83,22 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 1:
         raise InstanceError("--steps", "steps", "must be ≥ 1")
-    torch.set_num_threads(max(1, args.threads))
+    if args.threads < 1:
+        raise InstanceError("--threads", "threads", "must be ≥ 1")
+    torch.set_num_threads(args.threads)
     out = Path(args.output)
     if args.method == "graphppo":
-        card_eval = _train_graphppo(args, out)
+        card_eval, trained, why = _train_graphppo(args, out)
     else:
-        card_eval = _train_sb3(args, out)
+        card_eval, trained, why = _train_sb3(args, out)
+    if trained != args.steps:
+        sys.stderr.write(f"{args.method}: trained {trained} steps for --steps {args.steps} ({why})\n")
     if card_eval is not None:
         _print_eval(card_eval)
     return 0
 
 
-def _train_graphppo(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | None:
+def _train_graphppo(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | None, int, str]:
     from dataclasses import replace
 
     from ..learn.graph_net import NetConfig
@@ -89,7 +107,7 @@ def _train_graphppo(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | 
     from ..scenarios import ScenarioSource
 
     if args.resume and out.exists():
-        tr = GraphPPOTrainer.resume(out, quiet=args.quiet, log=args.log)
+        tr = GraphPPOTrainer.resume(out, quiet=args.quiet, log=args.log, threads=args.threads)
     else:
         source = ScenarioSource(args.network, _settings(args))
         cfg = PPOConfig()
@@ -99,7 +117,7 @@ def _train_graphppo(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | 
         cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
         net = NetConfig()
         net = replace(net, **{k: v for k, v in {"hidden": args.hidden, "layers": args.layers}.items() if v is not None})
-        tr = GraphPPOTrainer(source, args.seed, cfg, net, out, args.log, args.quiet)
+        tr = GraphPPOTrainer(source, args.seed, cfg, net, out, args.log, args.quiet, threads=args.threads)
     tr.train(args.steps)
     model_state = {k: v.clone() for k, v in tr.model.state_dict().items()}
     tr.use_best()
@@ -108,10 +126,12 @@ def _train_graphppo(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | 
         ev = evaluate_held_out("graphppo", tr.model, tr.source, args.test_scenarios)
     tr.model.load_state_dict(model_state)  # the checkpoint keeps the latest weights for resuming
     tr.save({"evaluation": ev.to_dict()} if ev is not None else None)
-    return ev
+    why = ("each environment finished its episode" if tr.state.step > args.steps
+           else "the checkpoint had trained that far already")
+    return ev, tr.state.step, why
 
 
-def _train_sb3(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | None:
+def _train_sb3(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | None, int, str]:
     from ..learn.checkpoint import load_checkpoint, read_card, save_checkpoint
     from ..learn.held_out import evaluate_held_out
     from ..learn.policies import load_sb3
@@ -119,22 +139,25 @@ def _train_sb3(args: argparse.Namespace, out: Path) -> HeldOutEvaluation | None:
     from ..scenarios import ScenarioSource
 
     source = ScenarioSource(args.network, _settings(args))
-    info = train_sb3(args.method, source, args.steps, args.seed, out, args.resume, args.log, args.quiet)
+    info = train_sb3(args.method, source, args.steps, args.seed, out, args.resume, args.log, args.quiet,
+                     threads=args.threads)
     ev = None
     if args.test_scenarios > 0:
         ev = evaluate_held_out(args.method, load_sb3(args.method, out), source, args.test_scenarios)
     s = source.settings[0]
     card = {"method": args.method, "file": out.name, "setting": s.name, "settings": [s.name], "mode": [s.mode],
             "trucks": [s.trucks], "stops": [s.stops], "general": False, "network": source.network_name,
-            "steps": info["steps"], "seed": args.seed, "wall_time_s": round(info["wall_s"], 1),
-            "layout": info["layout"]["version"], "flat_layout": info["layout"], "hyperparameters": "SB3 defaults"}
+            "steps": info.steps, "seed": args.seed, "wall_time_s": round(info.wall_s, 1),
+            "layout": info.layout["version"], "flat_layout": info.layout, "hyperparameters": "SB3 defaults"}
     if ev is not None:
         card["evaluation"] = ev.to_dict()
     elif read_card(out):
         card["evaluation"] = read_card(out).get("evaluation", {})
     data = load_checkpoint(out, method=args.method)
     save_checkpoint(out, {k: v for k, v in data.items() if k not in ("format", "version")}, card)
-    return ev
+    why = (f"SB3 trains whole rollouts of {info.rollout} steps" if info.steps > args.steps
+           else "the checkpoint had trained that far already")
+    return ev, info.steps, why
 
 
 def _print_eval(ev: HeldOutEvaluation) -> None:

@@ -2,7 +2,9 @@
 
 Many simulators are stepped together and one batched forward serves them all. A rollout collects
 at least `n_steps` decisions per environment and always finishes the episodes it started, so that
-advantages need no bootstrap across rollouts. Every reset draws a fresh instance (the paper's
+advantages need no bootstrap across rollouts. Training stops after the rollout that reaches the
+asked number of steps; the last one is sized to what is left, so it ends past it by at most the
+tail of one episode per environment used. Every reset draws a fresh instance (the paper's
 protocol), from one setting or, with several settings, from one chosen at random per episode.
 
 Credit ("credit"):
@@ -22,7 +24,6 @@ import csv
 import math
 import os
 import statistics
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -36,32 +37,12 @@ from ..scenarios import ScenarioSource, Setting
 from ..sim.engine import FAILED, Simulator
 from ..sim.metrics import card_summary
 from .checkpoint import load_checkpoint, load_state, save_checkpoint
+from .config import PPOConfig
 from .graph_net import GraphActorCritic, NetConfig, choose, entropy, log_probs
 from .graph_obs import GRAPH_LAYOUT, GraphBuilder, collate
 
 TRAIN_SEED_BASE = 1_000_000_000
 VALID_SEED_BASE = 100_000_000
-
-
-@dataclass
-class PPOConfig:
-    """PPO hyper-parameters, rollout sizes, credit assignment and the validation schedule."""
-
-    n_envs: int = 64
-    n_steps: int = 64            # decisions per environment per rollout (at least; episodes are finished)
-    epochs: int = 3
-    minibatch: int = 512
-    lr: float = 3e-4
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip: float = 0.2
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    reward_scale: float = 1.0 / 500.0
-    credit: str = "truck"
-    eval_every: int = 25_000     # environment steps between validations (and checkpoints)
-    eval_scenarios: int = 20     # per setting
 
 
 @dataclass
@@ -149,9 +130,20 @@ def evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], see
                    parallel: int = 32, sample_seed: int = 0) -> list:
     """Run the policy on the scenarios `seeds` (instance make(seed), noise seed), many in lockstep
     with one batched forward per step. Returns the EpisodeMetrics in the order of `seeds`."""
-    out: list = [None] * len(seeds)
-    if torch.get_num_threads() != 1:  # small batches: threads only add synchronisation
+    threads = torch.get_num_threads()
+    if threads != 1:  # small batches: threads only add synchronisation
         torch.set_num_threads(1)
+    try:
+        return _evaluate_model(model, make, seeds, greedy, parallel, sample_seed)
+    finally:
+        if threads != 1:
+            torch.set_num_threads(threads)
+        model.train()
+
+
+def _evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], seeds: list[int], greedy: bool,
+                    parallel: int, sample_seed: int) -> list:
+    out: list = [None] * len(seeds)
     gen = torch.Generator().manual_seed(sample_seed)
     model.eval()
     for lo in range(0, len(seeds), parallel):
@@ -177,7 +169,6 @@ def evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], see
             live = [j for j in live if not sims[j].done]
         for j in chunk:
             out[j] = sims[j].metrics(spent[j])
-    model.train()
     return out
 
 
@@ -202,8 +193,9 @@ class GraphPPOTrainer:
 
     def __init__(self, source: ScenarioSource, seed: int = 0, cfg: PPOConfig | None = None,
                  net: NetConfig | None = None, out: str | os.PathLike = "models/graphppo.pt",
-                 log: str | os.PathLike | None = None, quiet: bool = False):
+                 log: str | os.PathLike | None = None, quiet: bool = False, threads: int = 1):
         self.source = source
+        self.threads = max(1, int(threads))
         self.seed = seed
         self.cfg = cfg or PPOConfig()
         if self.cfg.credit not in ("truck", "fleet"):
@@ -258,7 +250,7 @@ class GraphPPOTrainer:
 
     @classmethod
     def resume(cls, path: str | os.PathLike, quiet: bool = False, log: str | os.PathLike | None = None,
-               network: str | None = None) -> "GraphPPOTrainer":
+               network: str | None = None, threads: int = 1) -> "GraphPPOTrainer":
         """Continue training from a checkpoint (`network` replaces the stored network reference)."""
         data = load_checkpoint(path, method="graphppo", layout=dict(GRAPH_LAYOUT))
         tr = data.get("train")
@@ -269,7 +261,7 @@ class GraphPPOTrainer:
         settings = [Setting(**s) for s in tr["settings"]]
         source = ScenarioSource(network or tr["network"], settings)
         cfg = PPOConfig(**data["ppo"])
-        self = cls(source, tr["seed"], cfg, NetConfig(**data["net"]), path, log, quiet)
+        self = cls(source, tr["seed"], cfg, NetConfig(**data["net"]), path, log, quiet, threads)
         load_state(self.model, data["model"], path)
         self.best_model = data.get("best_model")
         self.opt.load_state_dict(data["optimizer"])
@@ -280,11 +272,17 @@ class GraphPPOTrainer:
         return self
 
     # -------------------------------------------------------------- rollout
-    def _collect(self) -> tuple[_Buffer, list]:
+    def _collect(self, left: int | None = None) -> tuple[_Buffer, list]:
+        """One rollout; with `left` steps still to train, only as many environments and decisions
+        per environment as cover them (at most a full rollout)."""
         cfg = self.cfg
         if self._envs is None:
             self._envs = [_Env(self.source, np.random.default_rng(self.rng.integers(2**63))) for _ in range(cfg.n_envs)]
         envs = self._envs
+        per_env = cfg.n_steps
+        if left is not None and left < cfg.n_envs * cfg.n_steps:
+            k = max(1, math.ceil(left / cfg.n_steps))
+            envs, per_env = envs[:k], max(1, math.ceil(left / k))
         for e in envs:
             e.steps = 0
             if e.sim.done:
@@ -330,7 +328,7 @@ class GraphPPOTrainer:
                             buf.reward[j] = (e.truck_return(i) - c0) * scale
                     episodes.append(sim.metrics())
                     self.state.episodes += 1
-                    if e.steps >= cfg.n_steps:
+                    if e.steps >= per_env:
                         continue
                     e.reset()
                 still.append(e)
@@ -417,52 +415,52 @@ class GraphPPOTrainer:
 
     # -------------------------------------------------------------- main loop
     def train(self, total_steps: int) -> TrainState:
-        """Train until `total_steps` environment steps, validating and checkpointing on the way."""
-        torch.set_num_threads(1)
-        cfg, st = self.cfg, self.state
-        from tqdm import tqdm
+        """Train until at least `total_steps` environment steps (see the module's note on the last
+        rollout), validating and checkpointing on the way, on `threads` torch threads."""
+        from .progress import TrainProgress
 
-        bar = tqdm(total=total_steps, initial=min(st.step, total_steps), unit="step", file=sys.stderr,
-                   disable=self.quiet, dynamic_ncols=True, desc=f"graphppo {self._label()}")
+        torch.set_num_threads(self.threads)
+        st = self.state
+        with TrainProgress(total_steps, f"graphppo {self._label()}", st.step, self.quiet) as bar:
+            self._train(total_steps, bar)
+        return st
+
+    def _train(self, total_steps: int, bar: Any) -> None:
+        cfg, st = self.cfg, self.state
         next_eval = (st.step // cfg.eval_every + 1) * cfg.eval_every
         recent: list = []
         t_start = time.perf_counter()
         wall0 = st.wall_s
-        try:
-            while st.step < total_steps:
-                t0 = time.perf_counter()
-                buf, eps = self._collect()
-                t1 = time.perf_counter()
-                stats = self._update(buf)
-                t2 = time.perf_counter()
-                st.step += len(buf)
-                st.updates += 1
-                st.wall_s = wall0 + (time.perf_counter() - t_start)
-                recent = (recent + eps)[-200:]
-                row = {"step": st.step, "wall_s": round(st.wall_s, 2), "episodes": st.episodes,
-                       "steps_per_s": round(len(buf) / (t2 - t0), 1), "collect_s": round(t1 - t0, 3),
-                       "update_s": round(t2 - t1, 3),
-                       "train_reward": statistics.fmean(m.reward for m in eps) if eps else math.nan,
-                       "train_success_pct": 100 * statistics.fmean(m.success for m in eps) if eps else math.nan,
-                       **{k: round(v, 5) for k, v in stats.items()}}
-                if st.step >= next_eval or st.step >= total_steps:
-                    val = self.validate()
-                    row.update({"val_score": val["score"], "val_success_pct": val["success_pct"],
-                                "val_total_time_h": val["total_time_h"],
-                                "val_heuristic_score": val.get("heuristic_score", math.nan)})
-                    if val["score"] > st.best_score:
-                        st.best_score, st.best_step = val["score"], st.step
-                        self.best_model = {k: v.clone() for k, v in self.model.state_dict().items()}
-                    next_eval = (st.step // cfg.eval_every + 1) * cfg.eval_every
-                    self.save()
-                self._log(row)
-                bar.update(min(len(buf), max(total_steps - bar.n, 0)))
-                bar.set_postfix(rew=f"{row['train_reward']:.0f}", succ=f"{row['train_success_pct']:.0f}%",
-                                sps=f"{row['steps_per_s']:.0f}",
-                                val=f"{row.get('val_score', float('nan')):.1f}")
-        finally:
-            bar.close()
-        return st
+        while st.step < total_steps:
+            t0 = time.perf_counter()
+            buf, eps = self._collect(total_steps - st.step)
+            t1 = time.perf_counter()
+            stats = self._update(buf)
+            t2 = time.perf_counter()
+            st.step += len(buf)
+            st.updates += 1
+            st.wall_s = wall0 + (time.perf_counter() - t_start)
+            recent = (recent + eps)[-200:]
+            row = {"step": st.step, "wall_s": round(st.wall_s, 2), "episodes": st.episodes,
+                   "steps_per_s": round(len(buf) / (t2 - t0), 1), "collect_s": round(t1 - t0, 3),
+                   "update_s": round(t2 - t1, 3),
+                   "train_reward": statistics.fmean(m.reward for m in eps) if eps else math.nan,
+                   "train_success_pct": 100 * statistics.fmean(m.success for m in eps) if eps else math.nan,
+                   **{k: round(v, 5) for k, v in stats.items()}}
+            if st.step >= next_eval or st.step >= total_steps:
+                val = self.validate()
+                row.update({"val_score": val["score"], "val_success_pct": val["success_pct"],
+                            "val_total_time_h": val["total_time_h"],
+                            "val_heuristic_score": val.get("heuristic_score", math.nan)})
+                if val["score"] > st.best_score:
+                    st.best_score, st.best_step = val["score"], st.step
+                    self.best_model = {k: v.clone() for k, v in self.model.state_dict().items()}
+                next_eval = (st.step // cfg.eval_every + 1) * cfg.eval_every
+                self.save()
+            self._log(row)
+            info = (f"reward {row['train_reward']:.0f} · success {row['train_success_pct']:.0f} % · "
+                    f"{row['steps_per_s']:.0f} steps/s")
+            bar.update(st.step, info + (f" · val {row['val_score']:.1f}" if "val_score" in row else ""))
 
     def _label(self) -> str:
         s = self.source.settings

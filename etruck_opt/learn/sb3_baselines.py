@@ -5,6 +5,8 @@ one environment, a fresh instance of the setting drawn at every reset. PPO sees 
 infeasible choice strands the truck, with the failure penalty); MaskablePPO reads `action_masks()`.
 The checkpoint keeps the policy's state dict (no pickled objects) and the flat layout it was
 trained for, so that `weights_only=True` loading works and a mismatched instance is refused.
+SB3 trains whole rollouts (`n_steps`, 2048 by default): a run stops at the first rollout that
+reaches the asked steps, and `SB3Run.steps` says how many it took.
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import csv
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -103,20 +106,34 @@ class _CsvLog:
             w.writerow(row)
 
 
+@dataclass(frozen=True)
+class SB3Run:
+    """What a PPO / MaskablePPO run did: environment steps in total (whole rollouts of `rollout`
+    steps, so possibly more than asked), wall time, and the flat layout it was trained for."""
+
+    steps: int
+    wall_s: float
+    rollout: int
+    layout: dict
+
+
 def train_sb3(method: str, source: Any, steps: int, seed: int, out: str | os.PathLike, resume: bool = False,
-              log: str | os.PathLike | None = None, quiet: bool = False) -> dict:
-    """Train PPO / MaskablePPO (library defaults) to `steps` environment steps; save the checkpoint
-    (card written later by the caller). Returns the training summary."""
+              log: str | os.PathLike | None = None, quiet: bool = False, threads: int = 1,
+              algo_kwargs: dict | None = None) -> SB3Run:
+    """Train PPO / MaskablePPO (library defaults, or `algo_kwargs`) on `threads` torch threads until
+    the first whole rollout that reaches `steps` environment steps; save the checkpoint (the caller
+    writes the card)."""
     from ..sim.env import EtruckEnv
+    from .progress import TrainProgress
 
     if len(source.settings) != 1:
         raise InstanceError("--settings", "settings", f"{method} uses the flat observation, whose size depends on "
                                                       "the setting: train one setting at a time")
-    torch.set_num_threads(1)
+    torch.set_num_threads(max(1, int(threads)))
     out = Path(out)
     env = EtruckEnv(generator=lambda s: source.make(s, 0))
     Algo = _algo(method)
-    model = Algo("MlpPolicy", env, seed=seed, verbose=0, device="cpu")
+    model = Algo("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **(algo_kwargs or {}))
     from stable_baselines3.common.logger import Logger
 
     model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes a /tmp/SB3-* folder per run
@@ -132,9 +149,12 @@ def train_sb3(method: str, source: Any, steps: int, seed: int, out: str | os.Pat
         model.num_timesteps = done
     t0 = time.perf_counter()
     logger = _CsvLog(Path(log) if log else out.with_suffix(".csv"), t0, wall0)
+    rollout = int(model.n_steps * model.n_envs)
     if steps > done:
-        model.learn(total_timesteps=steps - done, callback=logger.cb, progress_bar=not quiet,
-                    reset_num_timesteps=not resume)
+        target = done + -(-(steps - done) // rollout) * rollout  # what SB3 will train: whole rollouts
+        with TrainProgress(target, f"{method} {source.settings[0].name}", done, quiet) as bar:
+            model.learn(total_timesteps=steps - done, callback=[logger.cb, bar.sb3_callback()],
+                        reset_num_timesteps=not resume)
     wall = wall0 + time.perf_counter() - t0
     total = max(int(model.num_timesteps), done)
     train = {"steps": total, "wall_s": wall, "seed": seed, "network": source.network_spec,
@@ -144,4 +164,4 @@ def train_sb3(method: str, source: Any, steps: int, seed: int, out: str | os.Pat
     if not quiet:
         rate = (total - done) / max(wall - wall0, 1e-9)
         sys.stderr.write(f"{method}: {total} steps in {wall:.0f} s ({rate:.0f} steps/s)\n")
-    return {**train, "layout": layout}
+    return SB3Run(total, wall, rollout, layout)

@@ -1,7 +1,6 @@
 """Reader for the California network folder (the paper's case-study data)."""
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -9,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from etruck_opt.errors import InstanceError
+from ..errors import InstanceError
+from ..util import read_json
 
 TIME_FILE = "shortest_path_time_dict.json"
 ENERGY_FILE = "shortest_path_energy_dict.json"
@@ -19,16 +19,10 @@ STATION_KINDS = ("DCFast", "Level2")
 
 
 def _load_object(path: Path) -> dict:
-    """json.load a file that must hold a JSON object."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except FileNotFoundError:
-        raise InstanceError(path, "file", "not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InstanceError(path, "file", f"cannot read: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise InstanceError(path, "json", f"not valid JSON ({exc.msg}, line {exc.lineno})") from None
+    """Read a file that must hold a JSON object."""
+    if not path.exists():
+        raise InstanceError(path, "file", "not found")
+    data = read_json(path)
     if not isinstance(data, dict):
         raise InstanceError(path, "top level", "expected a JSON object")
     return data

@@ -1,4 +1,4 @@
-"""Policies by name (`heuristic`, `random`, …) or by path (`policies/x.py:Name`).
+"""Policies by name (`heuristic`, `random`, …) or by path (`policies/x.py:Name[:k=v,...]`).
 
 Each name maps to its factory, `factory(instance, arg, seed) -> Policy`, given as a
 ``"module:function"`` string that is imported on first use, so listing the names imports no
@@ -7,7 +7,6 @@ implementation (no torch, no pyomo). Plug-ins add theirs with `register_policy`.
 from __future__ import annotations
 
 import importlib
-import importlib.util
 from pathlib import Path
 from typing import Any, Callable
 
@@ -53,33 +52,16 @@ def policy_factory(name: str) -> Callable[..., Any]:
 
 def load_policy(spec: str, instance: Any = None, seed: int = 0) -> Any:
     """Resolve a policy spec: a registered name (optionally 'name:ARG'), a saved plan 'file.json',
-    or 'file.py:ClassName'."""
+    or 'file.py:ClassName[:k=v,...]' (keyword arguments of the class, see `policies.user`)."""
     name, _, arg = spec.partition(":")
     if name in POLICIES:
         return policy_factory(name)(instance, arg or None, seed)
     if spec.endswith(".json") and "plan" in POLICIES:  # a saved plan: follow it
         return policy_factory("plan")(instance, spec, seed)
     if name.endswith(".py"):
-        return _from_file(Path(name), arg, spec)
+        from .user import load_user_policy
+
+        return load_user_policy(Path(name), arg)
     known = ", ".join(policy_names())
-    raise InstanceError("--policy", "policy", f"unknown policy {spec!r} (known: {known}, or path.py:Class)")
+    raise InstanceError("--policy", "policy", f"unknown policy {spec!r} (known: {known}, or path.py:Class[:k=v,...])")
 
-
-def _from_file(path: Path, cls_name: str, spec: str) -> Any:
-    if not path.is_file():
-        raise InstanceError(path, "policy", "file does not exist")
-    if not cls_name:
-        raise InstanceError(path, "policy", "give the class as path.py:ClassName")
-    mod_spec = importlib.util.spec_from_file_location(f"etruck_user_policy_{path.stem}", path)
-    module = importlib.util.module_from_spec(mod_spec)
-    try:
-        mod_spec.loader.exec_module(module)
-    except Exception as exc:  # user code: report, don't crash with a traceback
-        raise InstanceError(path, "policy", f"could not import: {type(exc).__name__}: {exc}") from None
-    cls = getattr(module, cls_name, None)
-    if cls is None:
-        raise InstanceError(path, "policy", f"no class {cls_name!r} in the file")
-    obj = cls()
-    if not (hasattr(obj, "act") and hasattr(obj, "reset")):
-        raise InstanceError(path, "policy", f"{cls_name} lacks act(decision) / reset(sim, seed)")
-    return obj

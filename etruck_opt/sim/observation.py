@@ -4,6 +4,9 @@ Layout (float32): for every action slot a: [feasible, est. SoC after, est. durat
 for every charger: [ports in use / ports, queue length / ports]; the active truck: [SoC,
 remaining deliveries / max, elapsed / T_max, at a charger, holding a port, just charged];
 the fleet: [fraction of trucks terminated, mean SoC].
+
+Every entry lies in [0, 1] except the queue lengths, in [0, trucks]; the duration saturates at 1
+(an action that outlasts the episode's horizon).
 """
 from __future__ import annotations
 
@@ -18,7 +21,18 @@ FLEET_FEATURES = 2
 
 
 def flat_size(sim: Simulator) -> int:
+    """Length of the flat observation of `sim`."""
     return 3 * sim.space.n + 2 * len(sim.ports) + TRUCK_FEATURES + FLEET_FEATURES
+
+
+def flat_bounds(sim: Simulator, max_trucks: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of every entry: 0 and 1, except a queue of up to `max_trucks` (default: the
+    fleet of `sim`) trucks per port."""
+    low = np.zeros(flat_size(sim), dtype=np.float32)
+    high = np.ones(flat_size(sim), dtype=np.float32)
+    q = 3 * sim.space.n + len(sim.ports)
+    high[q:q + len(sim.ports)] = float(max_trucks if max_trucks is not None else sim.n_trucks)
+    return low, high
 
 
 class FlatObserver:
@@ -33,6 +47,7 @@ class FlatObserver:
         self.inv_ports = 1.0 / np.maximum(np.array(sim.ports, dtype=np.float32), 1.0)
         self.inv_T = 1.0 / sim.max_time
         self.max_stops = max(sim.space.max_deliveries, 1)
+        self.low, self.high = flat_bounds(sim)
 
     def observe(self) -> np.ndarray:
         sim, out, A, C = self.sim, self.out, self.A, self.C
@@ -62,4 +77,5 @@ class FlatObserver:
         nt = sim.n_trucks
         out[base + 6] = sim.n_terminated / nt
         out[base + 7] = sum(map(truediv, sim.energy, sim.cap)) / nt
+        np.clip(out, self.low, self.high, out=out)  # durations past the horizon; float32 rounding
         return out

@@ -2,6 +2,7 @@
 README's first command."""
 from __future__ import annotations
 
+import argparse
 import re
 import shutil
 import subprocess
@@ -68,3 +69,71 @@ def test_readme_first_command_works():
     assert "Traceback" not in r.stderr
     if "simulate" in cmd and "--json" not in cmd:
         assert "success" in r.stdout
+
+
+# ---------------------------------------------------------------- --version and defaults in --help
+
+def test_version_is_the_package_version(capsys):
+    from importlib.metadata import version
+
+    import etruck_opt
+    from etruck_opt.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"etruck {etruck_opt.__version__}"
+    assert etruck_opt.__version__ == version("etruck-opt")
+
+
+def _verbs():
+    from etruck_opt.cli import build_parser
+
+    (sub,) = [a for a in build_parser()._actions if a.dest == "verb"]
+    return sub.choices
+
+
+def _shows(action) -> bool:
+    return (action.option_strings and action.default not in (None, False, argparse.SUPPRESS)
+            and action.help is not argparse.SUPPRESS)
+
+
+def _leaf_parsers():
+    for verb, p in _verbs().items():
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        yield verb, p
+        for s in subs:  # e.g. `plot gantt`
+            for name, q in s.choices.items():
+                yield f"{verb} {name}", q
+
+
+def test_every_verb_help_shows_its_defaults():
+    checked = 0
+    for verb, p in _leaf_parsers():
+        text = " ".join(p.format_help().split())
+        for action in p._actions:
+            if _shows(action):
+                one = " ".join(p.formatter_class(prog=p.prog)._format_action(action).split())
+                assert "default: " in one, (verb, one)
+                checked += 1
+        assert "default: None" not in text and "default: False" not in text, verb
+    assert checked > 20
+
+
+def test_defaults_are_shown_for_train_and_match_the_configs():
+    from etruck_opt.cli.train import NET_DEFAULTS
+    from etruck_opt.learn.config import PPOConfig
+    from etruck_opt.learn.graph_net import NetConfig
+
+    p = _verbs()["train"]
+    args = p.parse_args(["--steps", "10", "-o", "x.pt"])
+    cfg, net = PPOConfig(), NetConfig()
+    assert (args.envs, args.rollout, args.epochs, args.minibatch) == (cfg.n_envs, cfg.n_steps, cfg.epochs,
+                                                                      cfg.minibatch)
+    assert (args.lr, args.gamma, args.ent_coef, args.credit) == (cfg.lr, cfg.gamma, cfg.ent_coef, cfg.credit)
+    assert (args.eval_every, args.eval_scenarios) == (cfg.eval_every, cfg.eval_scenarios)
+    assert NET_DEFAULTS == {"hidden": net.hidden, "layers": net.layers} == {"hidden": args.hidden,
+                                                                            "layers": args.layers}
+    text = " ".join(p.format_help().split())
+    assert f"environments stepped together (default: {cfg.n_envs})" in text
+    assert "whole rollout" in text  # how --steps rounds

@@ -205,16 +205,20 @@ def test_corrupted_or_foreign_checkpoints_give_instance_errors(tmp_path):
         load_model(tmp_path / "evil.pt")
 
 
-def test_sb3_baseline_through_the_cli_and_policy(tmp_path):
+def test_sb3_baseline_through_the_cli_and_policy(tmp_path, capsys):
     from etruck_opt.cli import main
     from etruck_opt.policies import load_policy
     from etruck_opt.sim.runner import run_episode
 
     out = tmp_path / "m.pt"
+    capsys.readouterr()
     assert main(["train", "--method", "maskppo", "--setting", "2T2S", "--steps", "64", "-o", str(out), "--quiet",
                  "--test-scenarios", "2"]) == 0
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["method"] == "maskppo" and card["flat_layout"]["n_actions"] > 0
+    assert card["steps"] == 2048  # SB3's whole rollout, and said so
+    assert ("maskppo: trained 2048 steps for --steps 64 (SB3 trains whole rollouts of 2048 steps)"
+            in capsys.readouterr().err)
     inst = generate_instance(NET, 2, 2, "sequential", 4, network_path="synthetic:0")
     pol = load_policy(f"maskppo:{out}", inst, 0)
     m = run_episode(Simulator(inst), pol, 4)
@@ -244,10 +248,15 @@ def test_cli_train_then_simulate_with_the_policy(tmp_path, monkeypatch, capsys):
     from etruck_opt.sim.runner import run_episode
 
     out = tmp_path / "g.pt"
+    capsys.readouterr()
     rc = main(["train", "--method", "graphppo", "--setting", "2T2S", "--steps", "150", "-o", str(out), "--quiet",
                "--test-scenarios", "3", "--envs", "4", "--rollout", "16", "--hidden", "16"])
     assert rc == 0 and out.exists()
     card = json.loads(out.with_suffix(".json").read_text())
+    assert card["steps"] >= 150
+    if card["steps"] > 150:  # episodes are finished: the rounding is said, with the real count
+        assert (f"graphppo: trained {card['steps']} steps for --steps 150 (each environment finished its episode)"
+                in capsys.readouterr().err)
     ev = card["evaluation"]["per_setting"]["2T2S"]
     assert {"graphppo", "heuristic"} <= set(ev) and 0 <= ev["graphppo"]["success_pct"] <= 100
     inst = generate_instance(NET, 2, 2, "sequential", 9, network_path="synthetic:0")
@@ -301,3 +310,71 @@ def test_the_card_that_fits_the_instance_is_chosen():
     assert path.name == "graphppo-10T3S-synthetic.pt" and "matches" in why
     inst = generate_instance(synthetic(0), 1, 20, "flexible", 0, network_path="synthetic:0")
     assert choose_checkpoint("graphppo", inst)[0].name == "graphppo-1T20S-synthetic.pt"
+
+
+# ---------------------------------------------------------------------------- --steps, --threads, progress
+
+def test_the_last_rollout_is_sized_to_the_steps_left(tmp_path):
+    tr = _tiny_trainer(tmp_path, envs=8, steps_per_rollout=16)  # a full rollout: 8 × ≥ 16 decisions
+    tr.train(40)
+    # ceil(40 / 16) = 3 environments × ceil(40 / 3) = 14 decisions, each finishing its episode
+    used = [e.steps for e in tr._envs if e.steps > 0]
+    assert len(used) == 3 and min(used) >= 14 and sum(used) == tr.state.step
+    assert tr.state.updates == 1 and 40 <= tr.state.step < 40 + 3 * 64
+
+
+class _Threads:
+    """Stands in for torch's thread count (really changing it oversubscribes the shared cores)."""
+
+    def __init__(self, monkeypatch):
+        self.n = 1
+        monkeypatch.setattr(torch, "set_num_threads", self.set)
+        monkeypatch.setattr(torch, "get_num_threads", lambda: self.n)
+
+    def set(self, n: int) -> None:
+        self.n = int(n)
+
+
+def test_training_uses_the_threads_asked_also_after_a_validation(tmp_path, monkeypatch):
+    threads = _Threads(monkeypatch)
+    source = ScenarioSource("synthetic", [Setting(1, 2)])
+    cfg = PPOConfig(n_envs=1, n_steps=4, minibatch=32, epochs=1, eval_every=10, eval_scenarios=1)
+    tr = GraphPPOTrainer(source, 0, cfg, NetConfig(hidden=8), tmp_path / "t.pt", quiet=True, threads=3)
+    seen = []
+    update = tr._update
+    monkeypatch.setattr(tr, "_update", lambda buf: (seen.append(threads.n), update(buf))[1])
+    tr.train(30)
+    validated = [r for r in tr.state.history if r.get("val_score") is not None]
+    assert len(seen) >= 2 and len(validated) >= 2  # a validation (one thread inside) after each update
+    assert set(seen) == {3}
+
+
+def test_graphppo_progress_is_a_rich_bar_on_stderr(tmp_path, capsys):
+    source = ScenarioSource("synthetic", [Setting(2, 2)])
+    cfg = PPOConfig(n_envs=2, n_steps=8, minibatch=32, epochs=1, eval_every=10**9, eval_scenarios=1)
+    tr = GraphPPOTrainer(source, 0, cfg, NetConfig(hidden=16), tmp_path / "p.pt", quiet=False)
+    capsys.readouterr()
+    tr.train(20)
+    out, err = capsys.readouterr()
+    assert out == "" and "graphppo 2T2S" in err and "20/20" in err and "━" in err
+
+
+def test_sb3_trains_whole_rollouts_on_the_threads_asked(tmp_path, monkeypatch):
+    from etruck_opt.learn import progress
+    from etruck_opt.learn.sb3_baselines import train_sb3
+
+    threads = _Threads(monkeypatch)
+    seen = []
+    update = progress.TrainProgress.update
+
+    def spy(self, steps, info=None):
+        seen.append((steps, threads.n))
+        update(self, steps, info)
+
+    monkeypatch.setattr(progress.TrainProgress, "update", spy)
+    source = ScenarioSource("synthetic", [Setting(2, 2)])
+    run = train_sb3("maskppo", source, 100, 0, tmp_path / "m.pt", quiet=True, threads=3,
+                    algo_kwargs={"n_steps": 64, "batch_size": 32, "n_epochs": 1})
+    assert (run.steps, run.rollout) == (128, 64)  # 100 steps asked: two whole rollouts of 64
+    assert seen[-1][0] == 128 and {t for _, t in seen} == {3}
+    assert load_checkpoint(tmp_path / "m.pt", method="maskppo")["train"]["steps"] == 128

@@ -72,7 +72,7 @@ def test_random_policy_seeded_per_episode():
 def test_load_policy_by_path():
     inst = shipped("10T3S")
     p = load_policy(f"{EXAMPLE}:NearestCharger", inst)
-    assert type(p).__name__ == "NearestCharger" and isinstance(p, Policy)
+    assert type(p.inner).__name__ == "NearestCharger" and isinstance(p, Policy) and p.name == "nearest-charger"
     m = run_episode(Simulator(inst), p, 0)
     assert m.steps > 0 and m.deliveries > 0
 

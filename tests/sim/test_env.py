@@ -28,13 +28,15 @@ def inst10():
     return shipped("10T3S")
 
 
-def test_env_checker_passes(inst10):
+def test_env_checker_passes_without_a_warning(inst10):
     from gymnasium.utils.env_checker import check_env
 
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # e.g. unbounded Box bounds; errors still raise
-        check_env(EtruckEnv(inst10), skip_render_check=True)
-        check_env(EtruckEnv(build(queue_instance(3, 1))), skip_render_check=True)
+        warnings.simplefilter("error")  # any warning (unbounded Box, render fps, ...) fails the test
+        for inst in (inst10, build(queue_instance(3, 1))):
+            env = gymnasium.make(ENV_ID, instance=inst)  # with a spec, so the render modes are checked too
+            check_env(env.unwrapped)
+            env.close()
 
 
 def test_registered_id_works_with_make(inst10):
@@ -180,7 +182,7 @@ def test_generator_mode():
     from gymnasium.utils.env_checker import check_env
 
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("error")  # bounds hold for every drawn instance; no spec here, so no render check
         check_env(EtruckEnv(generator=lambda s: generate_instance(net, 2, 2, "sequential", s)), skip_render_check=True)
 
 
@@ -225,3 +227,118 @@ def test_terminal_step_at_the_step_limit_is_terminated_not_truncated():
     _, r, term, trunc, _ = env.step(bad)  # the only truck fails: nothing is left to simulate
     assert env.sim.status[0] == FAILED and r == pytest.approx(-1000.0)
     assert (term, trunc) == (True, False)  # got (False, True)
+
+
+# ---------------------------------------------------------------- registration, masks, bounds, rendering
+
+def test_import_etruck_opt_registers_the_env_without_loading_the_simulator():
+    import json
+    import subprocess
+    import sys
+
+    from tests.helpers import ROOT
+
+    code = ("import json, sys, gymnasium, etruck_opt; "
+            "print(json.dumps(['etruck_opt/Fleet-v0' in gymnasium.registry, "
+            "sorted(m for m in ('torch', 'pyomo', 'ortools', 'cvxpy') if m in sys.modules), "
+            "'etruck_opt.sim.env' in sys.modules]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    registered, heavy, sim_loaded = json.loads(out.stdout)
+    assert registered and heavy == [] and not sim_loaded
+
+
+def test_make_takes_a_path_or_an_instance_and_runs_an_episode_without_warnings():
+    from tests.helpers import INSTANCES
+
+    for instance in (INSTANCES / "1T3S.json", str(INSTANCES / "5T3S.json"), shipped("5T3S")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # the passive checker warns on an observation outside its space
+            env = gymnasium.make(ENV_ID, instance=instance)
+            obs, info = env.reset(seed=2)
+            done, steps = False, 0
+            while not done:
+                assert env.observation_space.contains(obs)
+                a = int(np.flatnonzero(info["action_mask"])[-1])
+                obs, r, term, trunc, info = env.step(a)
+                done, steps = term or trunc, steps + 1
+            env.close()
+        assert steps > 0 and info["episode_metrics"]["deliveries"] > 0
+
+
+def test_the_mask_is_found_the_way_sb3_contrib_looks_for_it(inst10):
+    from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
+
+    env = gymnasium.make(ENV_ID, instance=inst10)
+    assert env.unwrapped is not env  # wrapped by make: the mask must still be reachable
+    assert is_masking_supported(env)
+    _, info = env.reset(seed=4)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        mask = get_action_masks(env)
+        assert np.array_equal(mask, env.unwrapped.action_masks())
+        assert np.array_equal(mask, info["action_mask"])
+        assert np.array_equal(mask, _mask_of(env.unwrapped.sim))
+        _, _, term, trunc, info = env.step(int(rng.choice(np.flatnonzero(mask))))
+        if term or trunc:
+            break
+
+
+def test_observation_bounds_are_finite_and_the_queue_bound_is_the_fleet():
+    from etruck_opt.sim.observation import FlatObserver
+
+    env = EtruckEnv(build(queue_instance(6, 1)))
+    space = env.observation_space
+    assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
+    A, C = env.action_space.n, len(env.sim.ports)
+    queue = slice(3 * A + C, 3 * A + 2 * C)
+    assert (space.high[queue] == 6).all()
+    others = np.ones(space.shape, dtype=bool)
+    others[queue] = False
+    assert (space.low == 0).all() and (space.high[others] == 1).all()
+    # with 6 trucks on a 1-port charger the queue is longer than the ports: the bound is not a clip at 1
+    env.reset(seed=0)
+    obs_max = np.zeros(space.shape, dtype=np.float32)
+    done = False
+    while not done:
+        raw = FlatObserver(env.sim)
+        obs = raw.observe()
+        assert space.contains(obs)
+        obs_max = np.maximum(obs_max, obs)
+        _, _, term, trunc, _ = env.step(int(np.flatnonzero(env.action_masks())[-1]))
+        done = term or trunc
+    assert obs_max[queue].max() > 1
+
+
+def test_a_generator_with_a_larger_fleet_than_the_first_is_refused():
+    net = synthetic(0)
+    env = EtruckEnv(generator=lambda s: generate_instance(net, 2 + s, 2, "sequential", s))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="trucks"):
+        env.reset(seed=1)
+
+
+def test_render_ansi_and_human(inst10, capsys):
+    env = gymnasium.make(ENV_ID, instance=inst10, render_mode="ansi")
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    text = env.render()
+    lines = text.splitlines()
+    assert lines[0].startswith("t = 0.00 h")
+    for t in inst10.trucks:
+        assert any(line[1:].startswith(t.id + " ") for line in lines)
+    active = inst10.trucks[sim.active].id
+    assert f"*{active} " in text and f"truck {active} decides:" in text
+    for a in sim.feasible:
+        assert f"{a}: {sim.space.describe(sim, sim.active, a)}" in lines[-1]
+    while True:
+        _, _, term, trunc, _ = env.step(int(np.flatnonzero(env.unwrapped.action_masks())[0]))
+        if term or trunc:
+            break
+    assert "episode over" in env.render().splitlines()[0]
+    human = gymnasium.make(ENV_ID, instance=inst10, render_mode="human")
+    capsys.readouterr()
+    human.reset(seed=0)
+    assert capsys.readouterr().out.startswith("t = 0.00 h")
+    assert EtruckEnv(inst10).render() is None  # no render mode: nothing
+    with pytest.raises(ValueError, match="render_mode"):
+        EtruckEnv(inst10, render_mode="rgb_array")
