@@ -15,12 +15,20 @@ that solves in its constructor or in `reset` is charged for it), split into `set
 
 With `output=`, the table is a parquet file rewritten atomically every few rows; a run started again
 with the same output skips the rows already there (it may add scenarios, methods or sources).
+Every row carries a `fingerprint` of what produced it (`Provenance`: the source's content — the
+instance's content hash, or the setting, mode and network content —, the method spec and the
+content of the files it names, the scenario seed, the run seed, noise on/off, the package
+version), and the file's metadata says what each part was. A resume skips only rows whose
+fingerprint matches; an output whose rows were made otherwise (another --seed, an edited
+instance file, a parquet etruck did not write, …) is refused with an InstanceError naming what
+changed, before anything is computed or written: one file never mixes two runs.
 Backends: in-process (`workers=1`), `processes` (a process pool) or `ray` (Ray tasks, on a local Ray
 or on the cluster at `ray_address`); all give the same rows up to the timing columns.
 """
 from __future__ import annotations
 
 import glob
+import hashlib
 import io
 import json
 import math
@@ -28,6 +36,7 @@ import os
 import sys
 import time
 import traceback
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -35,6 +44,8 @@ from .errors import InstanceError, SolverError
 from .scenarios import ScenarioSource, Setting
 
 KEY_COLUMNS = ("instance", "scenario", "method")
+FINGERPRINT_COLUMN = "fingerprint"
+META_VERSION = 2
 TIMING_COLUMNS = ("exec_time_s", "setup_time_s", "decide_time_s", "wall_time_s")
 _META_KEY = b"etruck_evaluate"
 _FLUSH_ROWS = 25
@@ -119,6 +130,135 @@ def resolve_methods(methods: str | Sequence[str]) -> list[tuple[str, str]]:
         if [lbl for lbl, _ in out].count(m) > 1:
             raise InstanceError("--methods", "methods", f"{m!r} listed twice")
     return out
+
+
+# ---------------------------------------------------------------------------- fingerprints
+
+def _sha(obj: Any) -> str:
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
+
+
+def package_version() -> str:
+    """The installed etruck-opt version ('unknown' when run from a tree that is not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("etruck-opt")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+@dataclass(frozen=True)
+class Part:
+    """One part of a row's provenance: a content hash and what it stands for, in words."""
+
+    fingerprint: str
+    what: str
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """What produced the rows of an evaluation: the run (seed, noise, package version) and, per
+    source and per method label, a content fingerprint. `row_fingerprint` combines them with a
+    row's scenario seed into the value of its `fingerprint` column."""
+
+    seed: int
+    deterministic: bool
+    package: str
+    sources: dict[str, Part] = field(default_factory=dict)
+    methods: dict[str, Part] = field(default_factory=dict)
+
+    def row_fingerprint(self, source: str, method: str, scenario: int) -> str:
+        """The fingerprint of the row (source, scenario, method) made by this run."""
+        return _sha([self.sources[source].fingerprint, self.methods[method].fingerprint, int(scenario),
+                     self.seed, self.deterministic, self.package])[len("sha256:"):][:32]
+
+    def to_meta(self) -> dict:
+        """The JSON object stored in the results file's metadata."""
+        return {"version": META_VERSION, "seed": self.seed, "deterministic": self.deterministic,
+                "package": self.package,
+                "sources": {k: [p.fingerprint, p.what] for k, p in self.sources.items()},
+                "methods": {k: [p.fingerprint, p.what] for k, p in self.methods.items()}}
+
+    @staticmethod
+    def from_meta(meta: dict, path: Any) -> "Provenance":
+        """The provenance stored in a results file; InstanceError when there is none (a file etruck
+        did not write, or one from an etruck without fingerprints)."""
+        if not meta or meta.get("version") != META_VERSION:
+            raise InstanceError(path, "fingerprint", "the file has no etruck evaluate fingerprints (written by "
+                                "another program or an older etruck), so its rows cannot be resumed: use another "
+                                "-o, or delete the file")
+        try:
+            parts = {key: {k: Part(str(v[0]), str(v[1])) for k, v in meta[key].items()}
+                     for key in ("sources", "methods")}
+            return Provenance(int(meta["seed"]), bool(meta["deterministic"]), str(meta["package"]), **parts)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError):
+            raise InstanceError(path, "fingerprint", "the file's fingerprint metadata is damaged: use another -o, "
+                                "or delete the file") from None
+
+
+def _file_parts(spec: str) -> list[str]:
+    """The existing files a method spec names: 'x.py:Class', 'name:PATH', 'PATH.json'."""
+    name, _, arg = spec.partition(":")
+    return [p for p in dict.fromkeys((spec, name, arg)) if p and Path(p).is_file()]
+
+
+def method_part(label: str, spec: str) -> Part:
+    """A method's fingerprint: its label (the spec with its options, as given) and the content of
+    every file the spec names (a policy file, a plan, a checkpoint)."""
+    files = {}
+    for path in _file_parts(spec):
+        files[Path(path).name] = "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    what = f"method {label!r}" + "".join(f", {n} {h[:19]}…" for n, h in files.items())
+    return Part(_sha({"label": label, "files": sorted(files.items())}), what)
+
+
+def source_part(src: ScenarioSource) -> Part:
+    """A source's fingerprint: the instance's content hash, or the settings (with their modes) and
+    the network's content for instances drawn per scenario."""
+    from .plan import instance_fingerprint, network_fingerprint
+
+    if src.instance is not None:
+        fp = instance_fingerprint(src.instance)
+        return Part(fp, f"instance content {fp[:19]}…")
+    net = network_fingerprint(src.net)
+    settings = [(s.name, s.mode) for s in src.settings]
+    return Part(_sha({"settings": settings, "network": net}), f"{src.fingerprint} (network content {net[:19]}…)")
+
+
+def _noise(deterministic: bool) -> str:
+    return "the noise off (--deterministic)" if deterministic else "the noise on"
+
+
+def check_resume(path: Any, old: Provenance, rows: Any, new: Provenance) -> None:
+    """Refuse (InstanceError naming what changed) to resume into `path` when its rows were not all
+    made as this run would make them: rows that do not match the file's own fingerprints, or a
+    different seed, noise, package version, source content or method."""
+    if FINGERPRINT_COLUMN not in rows.columns:
+        raise InstanceError(path, "fingerprint", "the rows carry no fingerprint column: use another -o, "
+                            "or delete the file")
+    for k, (src, scen, meth, fp) in enumerate(zip(rows["instance"], rows["scenario"], rows["method"],
+                                                    rows[FINGERPRINT_COLUMN])):
+        if src not in old.sources or meth not in old.methods or old.row_fingerprint(src, meth, scen) != fp:
+            raise InstanceError(path, "fingerprint", f"row {k} ({src}, scenario {scen}, {meth}) does not match the "
+                                "file's fingerprints (changed outside etruck?): use another -o, or delete the file")
+    tail = " (use another -o, or delete the file)"
+    if old.seed != new.seed:
+        raise InstanceError(path, "fingerprint", f"rows were made with --seed {old.seed}, this run uses "
+                            f"--seed {new.seed}{tail}")
+    if old.deterministic != new.deterministic:
+        raise InstanceError(path, "fingerprint", f"rows were made with {_noise(old.deterministic)}, this run has "
+                            f"{_noise(new.deterministic)}{tail}")
+    if old.package != new.package:
+        raise InstanceError(path, "fingerprint", f"rows were made by etruck-opt {old.package}, this is "
+                            f"{new.package}{tail}")
+    for kind, o, n in (("source", old.sources, new.sources), ("method", old.methods, new.methods)):
+        for key, part in n.items():
+            have = o.get(key)
+            if have is not None and have.fingerprint != part.fingerprint:
+                raise InstanceError(path, "fingerprint", f"rows of {kind} {key!r} were made from {have.what}, "
+                                    f"this run's is {part.what}{tail}")
 
 
 # ---------------------------------------------------------------------------- one episode
@@ -330,7 +470,7 @@ BACKENDS = {"inline": _backend_inline, "processes": _backend_processes, "ray": _
 # ---------------------------------------------------------------------------- the table on disk
 
 def read_results(path: str | os.PathLike) -> tuple[Any, dict]:
-    """The rows of an evaluation file and its metadata (the sources it was run on)."""
+    """The rows of an evaluation file and its metadata (`Provenance.to_meta()` for files etruck wrote)."""
     import pyarrow.parquet as pq
 
     try:
@@ -404,13 +544,17 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
     srcs = resolve_sources(source, network, mode)
     meths = resolve_methods(methods)
     labels = [lbl for lbl, _ in meths]
-    meta = {"version": 1, "deterministic": bool(deterministic),
-            "sources": {s.name: s.fingerprint for s in srcs}}
-    old, old_meta = None, {}
+    prov = Provenance(int(seed), bool(deterministic), package_version(),
+                      {s.name: source_part(s) for s in srcs}, {lbl: method_part(lbl, spec) for lbl, spec in meths})
+    old = None
     if output is not None and Path(output).exists():
         old, old_meta = read_results(output)
-        _check_resume(output, old_meta, meta)
-        meta["sources"] = {**old_meta.get("sources", {}), **meta["sources"]}
+        old_prov = Provenance.from_meta(old_meta, output)
+        check_resume(output, old_prov, old, prov)
+        prov = Provenance(prov.seed, prov.deterministic, prov.package, {**old_prov.sources, **prov.sources},
+                          {**old_prov.methods, **prov.methods})
+        changed = prov != old_prov
+    meta = prov.to_meta()
     done = set()
     if old is not None:
         done = set(zip(old["instance"], old["scenario"].astype(int), old["method"]))
@@ -443,6 +587,8 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
         error: list[tuple] = []
         with _Progress(len(units), f"evaluate ({backend}, {workers} worker{'s' * (workers > 1)})", show) as bar:
             def on_result(res: dict) -> bool:
+                for row in res["rows"]:
+                    row[FINGERPRINT_COLUMN] = prov.row_fingerprint(row["instance"], row["method"], row["scenario"])
                 new_rows.extend(res["rows"])
                 bar.advance(len(res["rows"]))
                 if "error" in res:
@@ -457,24 +603,12 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
                 flush(force=True)
         if error:
             _raise_remote(error[0])
-    elif output is not None and old is not None and old_meta.get("sources") != meta["sources"]:
-        write_results(output, table(), meta)  # nothing to run, but record the sources of this run
+    elif output is not None and old is not None and changed:
+        write_results(output, table(), meta)  # nothing to run, but record the sources and methods of this run
     df = table()
     wanted = df["instance"].isin([s.name for s in srcs]) & df["method"].isin(labels) & \
         df["scenario"].between(seed, seed + scenarios - 1)
     return df[wanted].reset_index(drop=True)
-
-
-def _check_resume(output: Any, old: dict, new: dict) -> None:
-    if not old:
-        return
-    if bool(old.get("deterministic", False)) != new["deterministic"]:
-        raise InstanceError(output, "evaluation",
-                            "holds results of a run with a different --deterministic; use another -o")
-    for key, fp in new["sources"].items():
-        have = old.get("sources", {}).get(key)
-        if have is not None and have != fp:
-            raise InstanceError(output, "evaluation", f"holds {key!r} as '{have}', not '{fp}'; use another -o")
 
 
 class _Progress:

@@ -10,7 +10,9 @@ A `Plan` holds, per truck, an ordered list of `Step`s:
 Predictions are nominal (noise off): what the simulator does when every trip takes its matrix
 time and energy. `predicted_totals()` sums them under the simulator's metric names.
 
-JSON (``etruck-opt/plan`` version 1): ``Plan.to_json() / from_json() / save() / load()``.
+JSON (``etruck-opt/plan`` version 1): ``Plan.to_json() / from_json() / save() / load()``. A plan
+records the `instance_fingerprint` (content hash) of the instance it was made for, so that following
+it on another instance can be refused (`policies.planned`); plans written before it have "".
 
 PlanFollower (policy ``plan``) executes a plan. `act` returns an action index when the step maps
 to an offered action, else ``("charge", hours)`` (a continuous duration) or ``("drive", node)`` (a
@@ -32,6 +34,7 @@ recovery: the truck queues (FCFS) and the realised waiting shows in `waiting_tim
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -94,6 +97,7 @@ class Plan:
     routes: tuple[TruckRoute, ...] = ()
     instance: str = ""
     info: tuple[tuple[str, Any], ...] = field(default=())  # solver statistics (iterations, conflicts…)
+    instance_fingerprint: str = ""  # `instance_fingerprint()` of the instance planned ("" when unknown)
 
     @property
     def has_routes(self) -> bool:
@@ -124,21 +128,46 @@ class Plan:
         return tot
 
     def summary(self) -> dict:
-        """One flat object: status, objective, bound, gap, runtime, reason and predicted totals."""
+        """One flat object: status, objective, bound, gap, runtime, reason and predicted totals
+        (non-finite numbers as None, so that it is valid JSON)."""
         out = {"method": self.method, "status": self.status, "objective": self.objective, "bound": self.bound,
                "gap": self.gap, "runtime_s": self.runtime_s, "reason": self.reason}
         if self.routes:
             out.update(self.predicted_totals())
-        return out
+        return json_safe(out)
+
+    def routes_text(self, initial_kwh: dict[str, float] | None = None) -> str:
+        """The routes in human form: per truck its stops with arrival times, charges with kWh
+        added, waiting and charging minutes, unloading; `initial_kwh` (truck → kWh at the start)
+        gives the kWh of a first charge."""
+        lines = []
+        for r in self.routes:
+            energy = (initial_kwh or {}).get(r.truck)
+            start = f", starts with {energy:.1f} kWh" if energy is not None else ""
+            lines.append(f"{r.truck}: {len(r.steps)} steps{start}, finishes at {r.finish_h:.2f} h")
+            for s in r.steps:
+                if s.kind == "drive":
+                    lines.append(f"  drive to {s.node:<12} {_minutes(s.hours):>8}   arrive {s.time_h:7.2f} h"
+                                 f"   {s.energy_after_kwh:8.1f} kWh on arrival")
+                elif s.kind == "charge":
+                    added = f"+{s.energy_after_kwh - energy:.1f} kWh" if energy is not None else "charge"
+                    wait = f", after waiting {_minutes(s.wait_h)}" if s.wait_h > _EPS_H else ""
+                    lines.append(f"  charge at {s.node:<12} {_minutes(s.hours):>8}   until  {s.time_h:7.2f} h"
+                                 f"   {added} to {s.energy_after_kwh:.1f} kWh{wait}")
+                else:
+                    lines.append(f"  unload at {s.node:<12} {_minutes(s.hours):>8}   until  {s.time_h:7.2f} h")
+                energy = s.energy_after_kwh
+        return "\n".join(lines)
 
     # ------------------------------------------------------------------ JSON
     def to_json(self) -> dict:
         return {
             "format": FORMAT, "version": 1, "instance": self.instance, "method": self.method,
+            "instance_fingerprint": self.instance_fingerprint,
             "status": self.status, "objective": _num_out(self.objective), "bound": _num_out(self.bound),
             "gap": _num_out(self.gap), "runtime_s": self.runtime_s, "reason": self.reason,
-            "info": {k: v for k, v in self.info},
-            "routes": [{"truck": r.truck, "steps": [s.to_json() for s in r.steps]} for r in self.routes],
+            "info": json_safe({k: v for k, v in self.info}),
+            "routes": json_safe([{"truck": r.truck, "steps": [s.to_json() for s in r.steps]} for r in self.routes]),
         }
 
     @staticmethod
@@ -157,6 +186,50 @@ def _num_out(x: float | None) -> float | None:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return None
     return float(x)
+
+
+def _minutes(hours: float) -> str:
+    return f"{hours * 60:.0f} min" if hours < 2 else f"{hours:.2f} h"
+
+
+def json_safe(value: Any) -> Any:
+    """`value` with every non-finite float (NaN, ±inf) replaced by None, numpy scalars made plain,
+    tuples made lists: what `json.dumps(..., allow_nan=False)` accepts."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if hasattr(value, "item") and callable(value.item) and not isinstance(value, (str, bytes)):
+        try:
+            value = value.item()  # numpy scalars
+        except (TypeError, ValueError):
+            return str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def network_fingerprint(net: Any) -> str:
+    """'sha256:…' of a network's content: node names, matrices, coordinates, stations."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    h.update(json.dumps(list(net.nodes)).encode())
+    for a in (net.time_h, net.energy_kwh, net.distance_km, net.coordinates):
+        h.update(b"-" if a is None else np.ascontiguousarray(a, dtype="<f8").tobytes())
+    h.update(json.dumps([list(s) for s in net.stations]).encode())
+    return "sha256:" + h.hexdigest()
+
+
+def instance_fingerprint(inst: Any) -> str:
+    """'sha256:…' of an instance's content (its JSON with the network's content in place of a
+    network reference): equal for the same instance, whatever its file is called or where it lies."""
+    from .instance import instance_to_json
+
+    d = instance_to_json(inst)
+    d["network"] = {"content": network_fingerprint(inst.network)}
+    text = json.dumps(d, sort_keys=True, separators=(",", ":"), default=str)
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
 
 def _plan_from_json(d: Any, src: str) -> Plan:
@@ -222,7 +295,14 @@ def _plan_from_json(d: Any, src: str) -> Plan:
         objective=num(d.get("objective"), "objective", True), bound=num(d.get("bound"), "bound", True),
         gap=num(d.get("gap"), "gap", True), runtime_s=num(rt, "runtime_s"), reason=str(d.get("reason", "")),
         routes=tuple(routes), instance=str(d.get("instance", "")), info=tuple(sorted(info.items())),
+        instance_fingerprint=_fingerprint_in(d.get("instance_fingerprint", ""), src),
     )
+
+
+def _fingerprint_in(v: Any, src: str) -> str:
+    if not isinstance(v, str) or (v and not v.startswith("sha256:")):
+        raise InstanceError(src, "instance_fingerprint", "must be 'sha256:…' (or absent)")
+    return v
 
 
 # ====================================================================== plan follower

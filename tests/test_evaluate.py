@@ -76,9 +76,9 @@ def test_resume_refuses_a_different_evaluation(tmp_path):
 
     out = tmp_path / "r.parquet"
     evaluate("1T1S", "heuristic", scenarios=1, output=out, progress=False)
-    with pytest.raises(InstanceError, match="different"):
+    with pytest.raises(InstanceError, match="noise on, this run has the noise off"):
         evaluate("1T1S", "heuristic", scenarios=1, output=out, progress=False, deterministic=True)
-    with pytest.raises(InstanceError, match="1T1S"):
+    with pytest.raises(InstanceError, match="rows of source '1T1S' were made from setting 1T1S .* on synthetic:0"):
         evaluate("1T1S", "heuristic", scenarios=1, output=out, progress=False, network="synthetic:1")
 
 

@@ -152,3 +152,55 @@ def test_replan_policy_runs():
     assert m.success
     # the second truck knows the port is taken until the first one's charge ends: it waits 1 h
     assert m.total_time_h == pytest.approx(9.0, abs=1e-4)
+
+
+# ---------------------------------------------------------------------------- fingerprints, JSON, text
+
+def test_instance_fingerprint_is_content_not_name_or_place(tmp_path):
+    import dataclasses
+
+    from etruck_opt.instance import load_instance, save_instance
+    from etruck_opt.plan import instance_fingerprint
+
+    inst = tiny()
+    fp = instance_fingerprint(inst)
+    assert fp.startswith("sha256:") and len(fp) == 7 + 64
+    save_instance(inst, tmp_path / "a" / "copy.json")
+    assert instance_fingerprint(load_instance(tmp_path / "a" / "copy.json")) == fp
+    assert instance_fingerprint(dataclasses.replace(inst, unloading_h=0.6)) != fp
+    assert instance_fingerprint(tiny(ports=2)) != fp
+    net = inst.network
+    moved = dataclasses.replace(net, energy_kwh=net.energy_kwh * 1.01)
+    assert instance_fingerprint(dataclasses.replace(inst, network=moved)) != fp
+
+
+def test_fingerprint_round_trip_and_bad_value():
+    import dataclasses
+
+    plan = dataclasses.replace(hand_plan(GOOD), instance_fingerprint="sha256:" + "0" * 64)
+    assert Plan.from_json(json.loads(json.dumps(plan.to_json()))) == plan
+    d = plan.to_json()
+    del d["instance_fingerprint"]
+    assert Plan.from_json(d).instance_fingerprint == ""  # plans written before fingerprints
+    with pytest.raises(InstanceError, match="instance_fingerprint"):
+        Plan.from_json({**plan.to_json(), "instance_fingerprint": 7})
+
+
+def test_summary_and_json_hold_no_nan():
+    import math
+
+    from etruck_opt.plan import json_safe
+
+    plan = Plan("m", "feasible", objective=math.nan, bound=-math.inf, gap=math.inf, info=(("x", math.nan),))
+    assert json.dumps(plan.summary(), allow_nan=False)
+    assert json.dumps(plan.to_json(), allow_nan=False)
+    assert json_safe({"a": (1.0, math.nan), "b": [math.inf]}) == {"a": [1.0, None], "b": [None]}
+
+
+def test_routes_text_names_stops_charges_and_times():
+    text = hand_plan(GOOD).routes_text({"T0": 100.0})
+    lines = text.splitlines()
+    assert lines[0] == "T0: 4 steps, starts with 100.0 kWh, finishes at 4.00 h"
+    assert lines[1].split()[:3] == ["drive", "to", "c"] and "60 min" in lines[1] and "40.0 kWh on arrival" in lines[1]
+    assert "charge at c" in lines[2] and "+50.0 kWh to 90.0 kWh" in lines[2] and "until     2.00 h" in lines[2]
+    assert lines[4].split()[:3] == ["unload", "at", "d"] and "30 min" in lines[4]

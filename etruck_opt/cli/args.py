@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
+import os
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import InstanceError
@@ -59,6 +62,73 @@ def nonneg_int(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"{text} must be ≥ 0")
     return v
+
+
+def _number(text: str, kind: type) -> float | int:
+    try:
+        v = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+    if kind is float and not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer ≥ 1 (steps, environments, sizes)."""
+    v = _number(text, int)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be ≥ 1")
+    return v
+
+
+def seed_int(text: str) -> int:
+    """argparse type: a seed, an integer in [0, 2^63)."""
+    v = nonneg_int(text)
+    if v >= 2 ** 63:
+        raise argparse.ArgumentTypeError(f"{text} must be < 2^63")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (time limits, rates, speeds)."""
+    v = _number(text, float)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{text} must be > 0")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    """argparse type: a finite number ≥ 0 (gaps, coefficients)."""
+    v = _number(text, float)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be ≥ 0")
+    return v
+
+
+def unit_float(text: str) -> float:
+    """argparse type: a number in (0, 1] (discount factors)."""
+    v = _number(text, float)
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"{text} must be in (0, 1]")
+    return v
+
+
+def output_path(text: str) -> str:
+    """argparse type: a file path that can be written, checked before any work starts (its folder
+    exists and is a writable folder, on a writable file system; the path is not a folder)."""
+    path = Path(text)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder, not a file")
+    if not parent.exists():
+        raise argparse.ArgumentTypeError(f"{text}: the folder {parent} does not exist")
+    if not parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {parent} is not a folder")
+    read_only = bool(os.statvfs(parent).f_flag & os.ST_RDONLY)
+    if read_only or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise argparse.ArgumentTypeError(f"{text}: cannot be written (read-only)")
+    return text
 
 
 def setting_args(args: argparse.Namespace) -> tuple[int, int, str]:

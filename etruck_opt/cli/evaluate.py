@@ -23,7 +23,9 @@ def register(sub) -> None:
     p.add_argument("--backend", choices=["processes", "ray"], default="processes")
     p.add_argument("--ray-address", help="an existing Ray cluster (e.g. auto, ray://HOST:10001); default: local Ray")
     p.add_argument("--deterministic", action="store_true", help="switch the noise off")
-    p.add_argument("-o", "--output", required=True, help="results parquet (resumed when it exists)")
+    p.add_argument("-o", "--output", required=True,
+                   help="results parquet (resumed when it exists and its rows were made by the same run: same "
+                        "--seed, instances, methods, noise and etruck version; else refused)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(run=run)
 
@@ -40,9 +42,10 @@ def run(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     s = summary(df)
     if args.json:
-        json.dump({"output": args.output, "rows": len(df), "elapsed_s": elapsed,
-                   "summary": s.to_dict(orient="records")}, sys.stdout, default=float)
-        sys.stdout.write("\n")
+        from ..plan import json_safe
+
+        out = {"output": args.output, "rows": len(df), "elapsed_s": elapsed, "summary": s.to_dict(orient="records")}
+        sys.stdout.write(json.dumps(json_safe(out), allow_nan=False, default=float) + "\n")
     else:
         from rich.console import Console
         from rich.table import Table

@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import io
 
+from .args import output_path, positive_int, seed_int
+
 
 def register(sub) -> None:
     """Add the `generalize` verb."""
@@ -12,15 +14,15 @@ def register(sub) -> None:
     g.add_argument("--reference", required=True, help="the method it is compared to (e.g. milp, heuristic)")
     g.add_argument("--trucks", default="1,25,50,75,100,125,150,175,200", help="e.g. 1,25,50 or 1-5")
     g.add_argument("--stops", default="1-8")
-    g.add_argument("--scenarios", type=int, default=50)
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--scenarios", type=positive_int, default=50)
+    g.add_argument("--seed", type=seed_int, default=0)
     g.add_argument("--network", default="synthetic")
-    g.add_argument("--workers", type=int, default=1)
+    g.add_argument("--workers", type=positive_int, default=1)
     g.add_argument("--backend", choices=["processes", "ray"], default="processes")
     g.add_argument("--ray-address")
-    g.add_argument("-o", "--output", required=True, help="results parquet of all cells (resumable)")
-    g.add_argument("--table", help="also write the grid table (.csv, .parquet or .md)")
-    g.add_argument("--heatmap", help="also write the two heatmaps (.png / .svg)")
+    g.add_argument("-o", "--output", type=output_path, required=True, help="results parquet of all cells (resumable)")
+    g.add_argument("--table", type=output_path, help="also write the grid table (.csv, .parquet or .md)")
+    g.add_argument("--heatmap", type=output_path, help="also write the two heatmaps (.png / .svg)")
     g.set_defaults(run=run)
 
 

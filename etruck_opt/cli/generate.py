@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .args import nonneg_int, setting_args
+from .args import nonneg_int, output_path, positive_int, seed_int, setting_args
 
 
 def register(sub) -> None:
@@ -12,12 +12,12 @@ def register(sub) -> None:
     p = sub.add_parser("generate", help="draw an instance with the paper's generator")
     p.add_argument("--network", default="synthetic", help="synthetic[:SEED] | DIR (California format) | FILE")
     p.add_argument("--setting", help="shorthand NTSS, e.g. 10T3S or 1T20S (1T20S implies flexible)")
-    p.add_argument("--trucks", type=int)
-    p.add_argument("--stops", type=int)
+    p.add_argument("--trucks", type=positive_int)
+    p.add_argument("--stops", type=nonneg_int)
     p.add_argument("--mode", choices=["sequential", "flexible"])
-    p.add_argument("--seed", type=nonneg_int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--deterministic", action="store_true", help="switch the uncertainty off in the instance")
-    p.add_argument("-o", "--output", required=True)
+    p.add_argument("-o", "--output", type=output_path, required=True)
     p.set_defaults(run=run)
 
 

@@ -7,6 +7,7 @@ import json
 import sys
 
 from ..errors import InstanceError
+from .args import output_path, positive_float
 
 
 def register(sub) -> None:
@@ -19,7 +20,7 @@ def register(sub) -> None:
     ev.add_argument("--route", action="append", default=None,
                     help="customers of one truck, comma-separated (repeat per truck); none = full problem")
     ev.add_argument("--mode", choices=["sequential", "flexible"], default="sequential")
-    ev.add_argument("-o", "--output", required=True)
+    ev.add_argument("-o", "--output", type=output_path, required=True)
 
     tb = kinds.add_parser(
         "table", help="your fleet: a CSV of nodes and a CSV of trucks (docs/own-data.md)",
@@ -32,12 +33,13 @@ def register(sub) -> None:
                     help="travel-time matrix in hours, labelled by node id (default: distance ÷ speed)")
     tb.add_argument("--distances-km", metavar="M.csv",
                     help="distance matrix in km, labelled by node id (default: great-circle × road factor)")
-    tb.add_argument("--speed-kmh", type=float, default=60.0, metavar="KMH",
+    tb.add_argument("--speed-kmh", type=positive_float, default=60.0, metavar="KMH",
                     help="speed of the times derived from distances (default: %(default)g)")
-    tb.add_argument("--road-factor", type=float, default=1.3, metavar="F",
+    tb.add_argument("--road-factor", type=positive_float, default=1.3, metavar="F",
                     help="road km per great-circle km (default: %(default)g)")
     tb.add_argument("--name", help="instance name (default: the output file's stem)")
-    tb.add_argument("-o", "--output", required=True, metavar="inst.json", help="the instance to write")
+    tb.add_argument("-o", "--output", type=output_path, required=True, metavar="inst.json",
+                    help="the instance to write")
     p.set_defaults(run=run)
 
 

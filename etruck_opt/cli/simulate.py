@@ -30,12 +30,15 @@ def register(sub) -> None:
     p.add_argument("--deterministic", action="store_true", help="switch the noise off")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--trace", help="write the event trace of every scenario to this CSV")
+    p.add_argument("--force", action="store_true",
+                   help="follow a saved plan even if it was made for another instance")
     p.set_defaults(run=run, trucks=None, stops=None)
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate the scenarios and print their summary (and write the trace)."""
     from ..policies import load_policy
+    from ..policies.planned import follow_saved_plan, saved_plan_path
     from ..sim.engine import Simulator
     from ..sim.metrics import summarize
     from ..sim.runner import run_episode
@@ -46,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     rows: list[dict] = []
     trace: list[tuple] = []
     sim = policy = None
+    warned: set[str] = set()
     for s in _progress(range(args.scenarios), "simulate", quiet=args.json and not sys.stderr.isatty()):
         seed = args.seed + s
         inst = source.make(seed)
@@ -54,8 +58,13 @@ def run(args: argparse.Namespace) -> int:
             # a new instance (or the first): planners plan it, so their solve time counts as exec time
             t0 = time.perf_counter()
             # the policy seed is the run seed; reset() gets the scenario
-            policy = load_policy(args.policy, inst, args.seed)
+            plan_path = saved_plan_path(args.policy)
+            if plan_path is not None and args.force:
+                policy = follow_saved_plan(plan_path, inst, force=True)
+            else:
+                policy = load_policy(args.policy, inst, args.seed)
             setup_s = time.perf_counter() - t0
+            _say_if_planless(policy, args.policy, warned)
             sim = Simulator(inst, trace=bool(args.trace), deterministic=True if args.deterministic else None)
         m = run_episode(sim, policy, seed)
         rows.append({"scenario": seed, **m.row(), "exec_time_s": m.exec_time_s + setup_s})
@@ -64,12 +73,27 @@ def run(args: argparse.Namespace) -> int:
         _write_trace(args.trace, trace)
     summary = {name: asdict(spread) for name, spread in summarize(rows).items()}
     if args.json:
-        json.dump({"policy": args.policy, "scenarios": args.scenarios, "summary": summary,
-                   "success_rate": summary["success"]["mean"], "episodes": rows}, sys.stdout, default=float)
-        sys.stdout.write("\n")
+        from ..plan import json_safe
+
+        out = {"policy": args.policy, "scenarios": args.scenarios, "summary": summary,
+               "success_rate": summary["success"]["mean"], "episodes": rows}
+        sys.stdout.write(json.dumps(json_safe(out), allow_nan=False, default=float) + "\n")
     else:
         print(format_table(summary, args.policy, args.scenarios))
     return 0
+
+
+def _say_if_planless(policy: object, spec: str, warned: set[str]) -> None:
+    """One stderr line when a plan-following policy got no plan: its decisions are then improvised,
+    not the planner's."""
+    plan = getattr(policy, "plan", None)
+    if plan is None or getattr(plan, "routes", True) or not hasattr(plan, "status"):
+        return
+    text = (f"{spec}: plan: the planner returned no plan ({plan.status}: {plan.reason or 'no reason given'}); "
+            "the results below are the follower's fallback decisions, not a plan's")
+    if text not in warned:
+        warned.add(text)
+        sys.stderr.write(text + "\n")
 
 
 def format_table(summary: dict[str, dict[str, float]], policy: str, n: int) -> str:

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import InstanceError
 from ..learn.config import PPOConfig
+from .args import nonneg_float, nonneg_int, output_path, positive_float, positive_int, seed_int, unit_float
 
 if TYPE_CHECKING:
     from ..learn.held_out import HeldOutEvaluation
@@ -39,32 +40,35 @@ def register(sub) -> None:
     p.add_argument("--settings", help="several settings, comma-separated: one mixed policy (graphppo)")
     p.add_argument("--mode", choices=["sequential", "flexible"], help="override the order mode")
     p.add_argument("--network", default="synthetic", help="synthetic[:SEED] | DIR (California format) | FILE")
-    p.add_argument("--steps", type=int, required=True,
+    p.add_argument("--steps", type=positive_int, required=True,
                    help="total environment steps (decisions); training stops at the first whole rollout that "
                         "reaches them (graphppo: each environment finishes its episode; ppo/maskppo: rollouts "
                         "of 2048 steps), and says how many it took")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights and of the training scenarios")
-    p.add_argument("-o", "--output", required=True, help="checkpoint path, e.g. models/graphppo-10T3S.pt")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the weights and of the training scenarios")
+    p.add_argument("-o", "--output", type=output_path, required=True,
+                   help="checkpoint path, e.g. models/graphppo-10T3S.pt")
     p.add_argument("--resume", action="store_true", help="continue the checkpoint at -o up to --steps")
-    p.add_argument("--log", help="CSV of the training curve (default: beside the checkpoint)")
-    p.add_argument("--test-scenarios", type=int, default=100, help="held-out scenarios for the card (0: none)")
+    p.add_argument("--log", type=output_path, help="CSV of the training curve (default: beside the checkpoint)")
+    p.add_argument("--test-scenarios", type=nonneg_int, default=100, help="held-out scenarios for the card (0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--threads", type=int, default=1, help="torch threads for training (evaluation uses one)")
+    p.add_argument("--threads", type=positive_int, default=1, help="torch threads for training (evaluation uses one)")
     c = PPOConfig
     g = p.add_argument_group("graphppo (a resumed run keeps its checkpoint's values)")
-    g.add_argument("--envs", type=int, default=c.n_envs, help="environments stepped together")
-    g.add_argument("--rollout", type=int, default=c.n_steps, help="decisions per environment per rollout")
-    g.add_argument("--epochs", type=int, default=c.epochs, help="PPO epochs per rollout")
-    g.add_argument("--minibatch", type=int, default=c.minibatch, help="decisions per gradient step")
-    g.add_argument("--lr", type=float, default=c.lr, help="Adam learning rate")
-    g.add_argument("--gamma", type=float, default=c.gamma, help="discount per decision")
-    g.add_argument("--ent-coef", type=float, default=c.ent_coef, help="entropy bonus")
+    g.add_argument("--envs", type=positive_int, default=c.n_envs, help="environments stepped together")
+    g.add_argument("--rollout", type=positive_int, default=c.n_steps, help="decisions per environment per rollout")
+    g.add_argument("--epochs", type=positive_int, default=c.epochs, help="PPO epochs per rollout")
+    g.add_argument("--minibatch", type=positive_int, default=c.minibatch, help="decisions per gradient step")
+    g.add_argument("--lr", type=positive_float, default=c.lr, help="Adam learning rate")
+    g.add_argument("--gamma", type=unit_float, default=c.gamma, help="discount per decision")
+    g.add_argument("--ent-coef", type=nonneg_float, default=c.ent_coef, help="entropy bonus")
     g.add_argument("--credit", choices=["truck", "fleet"], default=c.credit,
                    help="per-truck decision chains or the paper's fleet reward")
-    g.add_argument("--hidden", type=int, default=NET_DEFAULTS["hidden"], help="node embedding size")
-    g.add_argument("--layers", type=int, default=NET_DEFAULTS["layers"], help="message-passing layers")
-    g.add_argument("--eval-every", type=int, default=c.eval_every, help="steps between validations / checkpoints")
-    g.add_argument("--eval-scenarios", type=int, default=c.eval_scenarios, help="validation scenarios per setting")
+    g.add_argument("--hidden", type=positive_int, default=NET_DEFAULTS["hidden"], help="node embedding size")
+    g.add_argument("--layers", type=positive_int, default=NET_DEFAULTS["layers"], help="message-passing layers")
+    g.add_argument("--eval-every", type=positive_int, default=c.eval_every,
+                   help="steps between validations / checkpoints")
+    g.add_argument("--eval-scenarios", type=nonneg_int, default=c.eval_scenarios,
+                   help="validation scenarios per setting")
     p.set_defaults(run=run)
 
 

@@ -5,16 +5,20 @@
                 mode=flexible|sequential, discrete=1, k=1
   nn2opt, nn2opt+, ortools, construct
                 that planner; 'ortools:time_limit=10'
-  plan          follow a saved plan: 'plan:PATH.json'
+  plan          follow a saved plan: 'plan:PATH.json' (or 'PATH.json')
 
-Planners are reached only through `etruck_opt.solvers.solve_instance`.
+Planners are reached only through `etruck_opt.solvers.solve_instance`. A saved plan is followed
+only on the instance it was made for (its `instance_fingerprint`); `follow_saved_plan(...,
+force=True)` (`etruck simulate --force`) follows it anyway, with a warning line. Plans written
+before fingerprints existed are followed with a warning line.
 """
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from ..errors import InstanceError
-from ..plan import Plan, PlanFollower
+from ..plan import Plan, PlanFollower, instance_fingerprint
 from ..solvers import solve_instance
 from .spec import parse_options, truthy
 
@@ -40,10 +44,50 @@ def milp_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
 
 
 def plan_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
-    """Follow the plan saved at `arg` (a plan JSON file)."""
+    """Follow the plan saved at `arg` (a plan JSON file), if it was made for `instance`."""
     if not arg:
         raise InstanceError("--policy", "policy", "give the plan file as plan:PATH.json")
-    return PlanFollower(Plan.load(arg))
+    return follow_saved_plan(arg, instance)
+
+
+def saved_plan_path(spec: str) -> str | None:
+    """The plan file a policy spec names ('plan:PATH' or 'PATH.json'), else None."""
+    name, _, arg = spec.partition(":")
+    if name == "plan":
+        return arg or None
+    return spec if spec.endswith(".json") else None
+
+
+_WARNED: set[tuple[str, str]] = set()
+
+
+def _warn_once(path: str, text: str) -> None:
+    """One stderr line per plan file and reason in this process (evaluate builds a policy per row)."""
+    if (path, text) not in _WARNED:
+        _WARNED.add((path, text))
+        sys.stderr.write(f"{path}: instance_fingerprint: {text}\n")
+
+
+def follow_saved_plan(path: str, instance: Any, force: bool = False) -> PlanFollower:
+    """A PlanFollower of the plan at `path`; refused (InstanceError) when the plan was made for
+    another instance than `instance`, unless `force`."""
+    plan = Plan.load(path)
+    if instance is None:
+        return PlanFollower(plan)
+    if not plan.instance_fingerprint:
+        _warn_once(path, "missing (a plan written before plans recorded their instance): "
+                         "following it without checking that it was made for this instance")
+        return PlanFollower(plan)
+    here = instance_fingerprint(instance)
+    if plan.instance_fingerprint != here:
+        made_for = f"instance {plan.instance!r}" if plan.instance else "another instance"
+        what = (f"the plan was made for {made_for} ({plan.instance_fingerprint[:19]}…), "
+                f"not this one {instance.name!r} ({here[:19]}…)")
+        if not force:
+            raise InstanceError(path, "instance_fingerprint",
+                                f"{what}: plan this instance with `etruck solve`, or pass --force to follow it anyway")
+        _warn_once(path, f"{what}; following it anyway (--force)")
+    return PlanFollower(plan)
 
 
 def planner_time_limit(method: str, arg: str | None) -> float:

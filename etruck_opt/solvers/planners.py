@@ -60,10 +60,11 @@ def _options(kw: dict) -> dict:
 
 def _plan(method: str, inst: Instance, status: str, routes: list[TruckRoute], t0: float, reason: str = "",
           info: dict | None = None, bound: float | None = None) -> Plan:
-    """A `Plan` of `method` from its routes; objective = the routes' predicted total hours."""
+    """A `Plan` of `method` from its routes; objective = the routes' predicted total hours (none for
+    a plan that is not feasible: its routes say what was tried, not what was achieved)."""
     p = Plan(method=method, status=status, routes=tuple(routes), instance=inst.name, reason=reason,
              runtime_s=time.perf_counter() - t0, info=tuple(sorted((info or {}).items())))
-    if routes:
+    if routes and status in ("optimal", "feasible"):
         obj = p.predicted_totals()["total_time_h"]
         gap = None
         if bound is not None:
@@ -116,7 +117,11 @@ def exact_charging(inst: Instance, prob: Problem, routes: list[list[int]], time_
         info["charging"] = "milp"
         return _plan(method, inst, "feasible", list(milp.routes), t0, milp.reason, info)
     why = milp.reason if milp is not None else "no feasible charging plan"
-    return _plan(method, inst, "infeasible", [], t0, f"{dp_why or 'the routes'}: {why}", info)
+    if dp_routes is not None:
+        dp_why = "the label DP's charging plan needs more ports than a station has"
+    # a MILP that ran out of time proved nothing: the routes may well be chargeable
+    status = "time_limit" if milp is not None and milp.status == "time_limit" else "infeasible"
+    return _plan(method, inst, status, [], t0, f"{dp_why or 'the routes'}; sequential MILP: {why}", info)
 
 
 # ---------------------------------------------------------------------------------- nn2opt
@@ -126,7 +131,7 @@ def _simulate_tours(inst: Instance) -> tuple[list[TruckRoute], str]:
     from ..plan import step_decision
     from ..policies.base import Decision
     from ..policies.tour import TourHeuristic
-    from ..sim.engine import DONE, Simulator
+    from ..sim.engine import Simulator
 
     sim = Simulator(inst, trace=True, deterministic=True)
     pol = TourHeuristic()
@@ -162,8 +167,9 @@ def _simulate_tours(inst: Instance) -> tuple[list[TruckRoute], str]:
             s["queue"] = None
         elif event == "unloaded":
             steps[tid].append(Step("unload", node, t - s["arr"], energy, t))
-    fails = [f"truck {inst.trucks[i].id}: {sim.fail_reason[i] or 'did not finish'}"
-             for i in range(sim.n_trucks) if sim.status[i] != DONE]
+    # a truck that finished late (max_duration_h) did not succeed either
+    fails = [f"truck {m.truck}: {m.fail_reason or 'did not finish'}"
+             for m in (sim.truck_metrics(i) for i in range(sim.n_trucks)) if not m.success]
     if sim.truncated:
         fails.append("the episode hit its time / step limit")
     return [TruckRoute(t.id, tuple(steps[t.id])) for t in inst.trucks], "; ".join(fails)
@@ -260,7 +266,7 @@ def plan_ortools(inst: Instance, **kw: Any) -> Plan:
                            duration_tol_h=kw.get("duration_tol_h"), verbose=bool(kw.get("verbose")))
     t0, info = found.t0, found.info
     if found.routes is None:
-        return _plan("ortools", inst, "infeasible", [], t0, found.reason, info)
+        return _plan("ortools", inst, found.status, [], t0, found.reason, info)
     left = float(kw.get("time_limit", 60.0)) - (time.perf_counter() - t0)
     return exact_charging(inst, found.prob, found.routes, left, kw, "ortools", t0, info)
 

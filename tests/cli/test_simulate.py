@@ -66,3 +66,95 @@ def test_simulate_user_policy_by_path():
     r = ok(etruck("simulate", "instances/5T3S.json", "--policy", "policies/nearest_charger.py:NearestCharger",
                   "--json"))
     assert json.loads(r.stdout)["episodes"][0]["deliveries"] > 0
+
+
+# ---------------------------------------------------------------------------- plans and their instance
+
+@pytest.fixture(scope="module")
+def plans(tmp_path_factory):
+    """Instances A and B (B: another unloading time) as files, and the nn2opt+ plan of A."""
+    from etruck_opt.instance import load_instance
+    from etruck_opt.solvers import solve_instance
+    from tests.helpers import instance_dict, write_json
+
+    d = tmp_path_factory.mktemp("plans")
+    a = write_json(d / "A.json", instance_dict())
+    b = write_json(d / "B.json", instance_dict(unloading_h=0.4))
+    plan_a = d / "plan_of_A.json"
+    solve_instance(load_instance(a), "nn2opt+", time_limit=3.0).save(plan_a)
+    return a, b, plan_a
+
+
+def _one_line(err: str) -> str:
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_a_plan_is_followed_only_on_its_own_instance(plans, capsys):
+    from etruck_opt.cli import main
+
+    a, b, plan_a = plans
+    assert json.loads(plan_a.read_text())["instance_fingerprint"].startswith("sha256:")
+    assert main(["simulate", str(a), "--policy", str(plan_a), "--json"]) == 0
+    out = capsys.readouterr()
+    assert out.err == "" and json.loads(out.out)["success_rate"] == 1.0
+    r = etruck("simulate", str(b), "--policy", str(plan_a), "--json")  # the real CLI: exit 2, one line
+    assert r.returncode == 2 and r.stdout == ""
+    line = _one_line(r.stderr)
+    assert line.startswith(f"{plan_a}: instance_fingerprint: the plan was made for instance 'tiny'")
+    assert "--force" in line
+    assert main(["simulate", str(b), "--policy", f"plan:{plan_a}"]) == 2
+    assert _one_line(capsys.readouterr().err) == line
+    assert main(["simulate", str(b), "--policy", str(plan_a), "--json", "--force"]) == 0
+    out = capsys.readouterr()
+    assert "following it anyway (--force)" in _one_line(out.err)
+    assert len(json.loads(out.out)["episodes"]) == 1
+
+
+def test_the_same_content_elsewhere_is_the_same_instance(plans, tmp_path, capsys):
+    from etruck_opt.cli import main
+
+    a, _, plan_a = plans
+    copy = tmp_path / "elsewhere" / "copy.json"
+    copy.parent.mkdir()
+    copy.write_text(a.read_text())
+    assert main(["simulate", str(copy), "--policy", str(plan_a)]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_an_old_plan_without_fingerprint_is_followed_with_a_warning(plans, tmp_path, capsys):
+    from etruck_opt.cli import main
+
+    a, _, plan_a = plans
+    d = json.loads(plan_a.read_text())
+    del d["instance_fingerprint"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(d))
+    assert main(["simulate", str(a), "--policy", str(old), "--scenarios", "2", "--json"]) == 0
+    assert "instance_fingerprint: missing" in _one_line(capsys.readouterr().err)
+
+
+def test_evaluate_refuses_a_plan_of_another_instance(plans, tmp_path, capsys):
+    from etruck_opt.cli import main
+
+    _, b, plan_a = plans
+    out = tmp_path / "r.parquet"
+    assert main(["evaluate", "--instances", str(b), "--methods", f"plan:{plan_a}", "-o", str(out)]) == 2
+    assert "instance_fingerprint: the plan was made for" in _one_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_a_planner_without_a_plan_is_said_so(tmp_path, capsys, monkeypatch):
+    from etruck_opt.cli import main
+    from etruck_opt.plan import Plan
+    from etruck_opt.solvers import METHODS
+    from tests.helpers import instance_dict, write_json
+
+    monkeypatch.setitem(METHODS, "milp", lambda inst, **kw: Plan("milp", "time_limit", reason="no plan for T0"))
+    path = write_json(tmp_path / "tiny.json", instance_dict())
+    assert main(["simulate", str(path), "--policy", "milp", "--scenarios", "2", "--json"]) == 0
+    line = _one_line(capsys.readouterr().err)
+    assert line == ("milp: plan: the planner returned no plan (time_limit: no plan for T0); the results below are "
+                    "the follower's fallback decisions, not a plan's")

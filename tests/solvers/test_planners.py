@@ -107,7 +107,7 @@ def test_no_feasible_route_gives_clear_status(method):
     plan = solve_instance(_unreachable(), method, time_limit=2.0)
     assert plan.status == "infeasible"
     assert plan.reason
-    assert plan.objective is None or method == "nn2opt"
+    assert plan.objective is None  # an infeasible plan claims no objective
 
 
 @pytest.mark.parametrize("method", ("ortools", "construct", "nn2opt+"))
@@ -126,3 +126,61 @@ def test_max_duration_infeasible():
     for method in ("ortools", "nn2opt+"):
         plan = solve_instance(build(d), method, time_limit=2.0)
         assert plan.status == "infeasible" and "max_duration_h" in plan.reason
+
+
+# ---------------------------------------------------------------------------- statuses that are earned
+
+def test_out_of_time_without_orders_is_time_limit_not_infeasible(monkeypatch):
+    """OR-Tools found nothing in its time and the construction nothing either: nothing was proven."""
+    import etruck_opt.solvers.heuristics.orders as orders
+    from etruck_opt.solvers.heuristics import RoutingResult
+    from etruck_opt.solvers.heuristics.route_cost import INF
+
+    inst = pool_of(random_instance(5, 1, 6, "flexible", noise=False))
+    monkeypatch.setattr(orders, "construct_routes", lambda prob, n, deadline=INF: (None, INF, []))
+    monkeypatch.setattr(orders, "solve_routing", lambda *a, **k: RoutingResult(
+        "infeasible", (), (), None, 0.1, (), "OR-Tools found no solution within the time limit"))
+    plan = solve_instance(inst, "ortools", time_limit=1.0)
+    assert plan.status == "time_limit" and not plan.routes and plan.objective is None
+    assert "within the time limit" in plan.reason
+
+
+def test_charging_out_of_time_is_time_limit(monkeypatch):
+    """The sequential MILP ran out of time and the label DP has no plan: time_limit, not infeasible."""
+    import etruck_opt.solvers.milp as milp
+    import etruck_opt.solvers.planners as planners
+    from etruck_opt.plan import Plan
+
+    monkeypatch.setattr(milp, "plan_milp", lambda inst, **kw: Plan("milp", "time_limit", reason="no plan for T0"))
+    monkeypatch.setattr(planners, "dp_truck_routes", lambda prob, routes: (None, "route of T0"))
+    plan = solve_instance(random_instance(2, 2, 3), "construct", time_limit=2.0)
+    assert (plan.status, plan.routes, plan.objective) == ("time_limit", (), None)
+    assert plan.reason == "route of T0; sequential MILP: no plan for T0"
+
+
+def test_nn2opt_late_truck_is_infeasible_without_objective():
+    inst = build(instance_dict(trucks=[truck("T0", "n0", ["n3", "n4"], max_duration_h=1.0)]))
+    plan = solve_instance(inst, "nn2opt")
+    assert plan.status == "infeasible" and "exceeded max_duration_h" in plan.reason
+    assert plan.objective is None and plan.routes  # the routes say what was tried
+
+
+def test_milp_refuses_a_pool_and_says_who_can():
+    from etruck_opt.errors import InstanceError
+    from etruck_opt.solvers.milp import plan_milp
+    from etruck_opt.solvers.registry import pool_methods
+
+    inst = pool_of(build(instance_dict()))
+    assert pool_methods() == ["construct", "nn2opt", "nn2opt+", "ortools"]
+    for call in (lambda: solve_instance(inst, "milp"), lambda: plan_milp(inst)):
+        with pytest.raises(InstanceError, match="deliveries_pool: 2 deliveries are in the pool.*construct, nn2opt"):
+            call()
+
+
+def test_plans_carry_the_fingerprint_of_their_instance():
+    from etruck_opt.plan import instance_fingerprint
+
+    inst = build(instance_dict())
+    for method in ("milp", "nn2opt"):
+        plan = solve_instance(inst, method, time_limit=5.0)
+        assert plan.instance_fingerprint == instance_fingerprint(inst)

@@ -21,8 +21,10 @@ from .search import Search
 @dataclass
 class OrderSearch:
     """The outcome of `ortools_orders`: the problem, per unit its deliveries in order (network node
-    indices; None when nothing was found), a status ("feasible" or "infeasible") with its reason,
-    the stages' facts (`info`) and the start time (`time.perf_counter()`)."""
+    indices; None when nothing was found), a status with its reason ("feasible"; "infeasible" when
+    some delivery cannot be served or the routes found fail; "time_limit" when OR-Tools found no
+    solution in its time and the construction none either), the stages' facts (`info`) and the
+    start time (`time.perf_counter()`)."""
 
     prob: Problem
     routes: list[list[int]] | None
@@ -86,7 +88,9 @@ def ortools_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: st
             variants.append(routes)
         if not variants:
             why = res.reason or "OR-Tools found no routes and the construction failed"
-            return OrderSearch(prob, None, "infeasible", why, info, t0)
+            # OR-Tools routing proves nothing: without any solution it simply ran out of time
+            status = "time_limit" if not res.routes else "infeasible"
+            return OrderSearch(prob, None, status, f"{why}; the construction found no routes either", info, t0)
         start = min(variants, key=prob.total)
         search = Search(prob, deadline, seed)
         best, best_cost = search.run(start)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from ...errors import SolverError
+from ...errors import InstanceError, SolverError
 from ...plan import Plan, TruckRoute
 from ..core.result import SolveResult
 from .actions import drop_idle_visit, fleet_replay, make_safe, plan_actions
@@ -112,7 +112,12 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
               threads: int = 1, seed: int = 0, verbose: bool = False, port_capacity: bool = True,
               discrete: bool = False, max_chargers_per_leg: int = 2, **extra: Any) -> Plan:
     """The routing–charging MILP (Pyomo + HiGHS) of the whole fleet, as a `Plan`; options are checked
-    first (a bad one raises SolverError), infeasibility is a status, never an exception."""
+    first (a bad one raises SolverError), infeasibility is a status, never an exception. An instance
+    with a delivery pool is refused (InstanceError): the MILP plans the trucks' own deliveries only."""
+    if inst.deliveries_pool:
+        raise InstanceError(inst.name, "deliveries_pool", f"{len(inst.deliveries_pool)} deliveries are in the "
+                            "pool, which milp does not plan (it plans deliveries assigned to trucks); methods that "
+                            "plan a pool: construct, nn2opt, nn2opt+, ortools")
     if max_chargers_per_leg not in (0, 1, 2):
         raise SolverError(f"max_chargers_per_leg must be 0, 1 or 2 (got {max_chargers_per_leg})")
     if mode not in (None, "sequential", "flexible"):
