@@ -286,6 +286,7 @@ def run_unit(source: ScenarioSource, scenario_seed: int, label: str, spec: str, 
              deterministic: bool = False, instance: Any = None) -> dict:
     """One (scenario, method) row: a fresh policy and simulator, the episode, its metrics and stats."""
     from .policies import load_policy
+    from .policies.planned import instance_to_run
     from .sim.engine import Simulator
     from .sim.runner import run_episode
 
@@ -294,7 +295,7 @@ def run_unit(source: ScenarioSource, scenario_seed: int, label: str, spec: str, 
     policy = load_policy(spec, inst, base_seed)
     built = time.perf_counter() - t0
     timed = _Timed(policy)
-    sim = Simulator(inst, deterministic=True if deterministic else None)
+    sim = Simulator(instance_to_run(inst, policy, spec), deterministic=True if deterministic else None)
     metrics = run_episode(sim, timed, scenario_seed)
     wall = time.perf_counter() - t0
     setting = source.settings[0]

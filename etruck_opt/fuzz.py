@@ -2,9 +2,15 @@
 accepted or refused with one clear line (exit 2), never a traceback or a hang."""
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
+import os
 import random
+import signal
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 VALUES: tuple[Any, ...] = (math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-320, 1e300, 0, 0.0, -1, -1e-9, 2 ** 70,
@@ -102,3 +108,62 @@ def base_document() -> dict:
         "decision": {"alpha": 1.2, "charge_durations_h": [0.5, 1.0, 2.0], "k_chg": 2, "detour_metric": "energy",
                      "require_reachable_charger": True, "reward": {"time": 1.0, "delivery": 500.0, "failure": -1000.0},
                      "max_time_h": 200.0, "max_steps": None}}
+
+
+@dataclass
+class FuzzReport:
+    """What a fuzzing run saw: mutants tried, accepted, refused, and each defect (mutant, what)."""
+
+    tried: int = 0
+    accepted: int = 0
+    refused: int = 0
+    defects: list[tuple[int, str]] = field(default_factory=list)
+
+
+class _Hang(BaseException):
+    pass
+
+
+def _on_alarm(*_: Any) -> None:
+    raise _Hang()
+
+
+def run_mutants(n: int, seed: int, folder: str | os.PathLike, per_mutant_s: int = 20,
+                simulate: bool = True) -> FuzzReport:
+    """Write `n` seeded mutants of `base_document()` into `folder` and run `etruck validate` (and, for
+    the accepted ones, a one-scenario `etruck simulate`) on each, in this process. A defect is a
+    traceback, an exit code other than 0/2, a refusal that is not exactly one line, or a hang."""
+    from .cli import main
+
+    rng = random.Random(seed)
+    doc = base_document()
+    report = FuzzReport()
+    old = signal.signal(signal.SIGALRM, _on_alarm)
+    try:
+        for i in range(n):
+            path = Path(folder) / f"mutant{i}.json"
+            path.write_bytes(mutate(doc, rng))
+            report.tried += 1
+            err = io.StringIO()
+            signal.alarm(per_mutant_s)
+            try:
+                with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                    rc = main(["validate", str(path)])
+                    if rc == 0 and simulate:
+                        rc = main(["simulate", str(path), "--policy", "heuristic+", "--scenarios", "1", "--json"])
+                lines = err.getvalue().strip().splitlines()
+                if rc == 0:
+                    report.accepted += 1
+                elif rc == 2 and len(lines) == 1:
+                    report.refused += 1
+                else:
+                    report.defects.append((i, f"exit {rc}, {len(lines)} stderr lines: {err.getvalue()[:200]!r}"))
+            except _Hang:
+                report.defects.append((i, f"no answer within {per_mutant_s} s"))
+            except BaseException as exc:  # noqa: BLE001 - every escape is the defect we look for
+                report.defects.append((i, f"{type(exc).__name__}: {str(exc)[:200]}"))
+            finally:
+                signal.alarm(0)
+    finally:
+        signal.signal(signal.SIGALRM, old)
+    return report

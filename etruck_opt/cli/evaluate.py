@@ -7,6 +7,8 @@ import json
 import sys
 import time
 
+from .args import output_path, positive_int, seed_int
+
 
 def register(sub) -> None:
     """Add the `evaluate` verb."""
@@ -17,13 +19,13 @@ def register(sub) -> None:
     p.add_argument("--network", default="synthetic", help="with --setting: synthetic[:SEED] | DIR | FILE")
     p.add_argument("--mode", choices=["sequential", "flexible"], help="with --setting (default as `etruck generate`)")
     p.add_argument("--methods", required=True, help="comma-separated policy specs, e.g. milp,heuristic,graphppo")
-    p.add_argument("--scenarios", type=int, default=200)
-    p.add_argument("--seed", type=int, default=0, help="scenario s uses seed + s, for every method")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--scenarios", type=positive_int, default=200)
+    p.add_argument("--seed", type=seed_int, default=0, help="scenario s uses seed + s, for every method")
+    p.add_argument("--workers", type=positive_int, default=1)
     p.add_argument("--backend", choices=["processes", "ray"], default="processes")
     p.add_argument("--ray-address", help="an existing Ray cluster (e.g. auto, ray://HOST:10001); default: local Ray")
     p.add_argument("--deterministic", action="store_true", help="switch the noise off")
-    p.add_argument("-o", "--output", required=True,
+    p.add_argument("-o", "--output", type=output_path, required=True,
                    help="results parquet (resumed when it exists and its rows were made by the same run: same "
                         "--seed, instances, methods, noise and etruck version; else refused)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")

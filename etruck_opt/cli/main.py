@@ -32,7 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run one `etruck` command; returns the exit code (2 for bad input, 130 when interrupted)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a bad argument (2, its line already printed)
+        return int(exc.code or 0)
     run: Callable[[argparse.Namespace], int] = args.run
     try:
         return int(run(args) or 0)

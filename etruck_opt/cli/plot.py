@@ -8,7 +8,17 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InstanceError
-from .args import OneLineParser, nonneg_int, scenario_source
+from .args import (
+    OneLineParser,
+    nonneg_float,
+    nonneg_int,
+    output_path,
+    positive_float,
+    positive_int,
+    scenario_source,
+    seed_int,
+    unit_float,
+)
 
 FORMATS = (".png", ".svg", ".pdf")
 
@@ -24,14 +34,15 @@ def register(sub) -> None:
     c.add_argument("--instance", help="instance file: draw one of its chargers (with --charger, --truck)")
     c.add_argument("--charger", help="with --instance: the charger's node (default: its first charger)")
     c.add_argument("--truck", help="with --instance: the truck whose battery is charged (default: the first)")
-    c.add_argument("--peak-kw", type=float, default=50.0, help="without --instance: CCCV peak power")
-    c.add_argument("--floor-kw", type=float, default=25.0, help="without --instance: CCCV floor power")
-    c.add_argument("--efficiency", type=float, default=0.85, help="without --instance")
-    c.add_argument("--linear-kw", type=float, help="constant power of the linear model (default peak × efficiency)")
-    c.add_argument("--capacity-kwh", type=float,
+    c.add_argument("--peak-kw", type=positive_float, default=50.0, help="without --instance: CCCV peak power")
+    c.add_argument("--floor-kw", type=nonneg_float, default=25.0, help="without --instance: CCCV floor power")
+    c.add_argument("--efficiency", type=unit_float, default=0.85, help="without --instance")
+    c.add_argument("--linear-kw", type=positive_float,
+                   help="constant power of the linear model (default peak × efficiency)")
+    c.add_argument("--capacity-kwh", type=positive_float,
                    help="battery size (default: the truck's with --instance, else 400)")
     c.add_argument("--soc0", type=float, default=0.05, help="SoC at the start of charging, 0..1")
-    c.add_argument("--hours", type=float, help="length of the SoC-over-time axis (default: until full)")
+    c.add_argument("--hours", type=positive_float, help="length of the SoC-over-time axis (default: until full)")
     _out(c)
     c.set_defaults(run=_charging)
 
@@ -45,11 +56,11 @@ def register(sub) -> None:
         q.add_argument("--setting", help="draw an instance instead, e.g. 10T3S (with --network, --seed)")
         q.add_argument("--network", default="synthetic", help="with --setting: synthetic[:SEED] | DIR | FILE")
         q.add_argument("--policy", help="policy to simulate (default heuristic); with a trace, only its label")
-        q.add_argument("--seed", type=nonneg_int, default=0, help="scenario seed when simulating here")
+        q.add_argument("--seed", type=seed_int, default=0, help="scenario seed when simulating here")
         q.add_argument("--scenario", type=int, help="which scenario of a trace CSV (default: the first)")
         q.add_argument("--title", help="replace the figure's title")
         if name == "occupancy":
-            q.add_argument("--top", type=int, default=5, help="how many of the busiest stations")
+            q.add_argument("--top", type=positive_int, default=5, help="how many of the busiest stations")
             q.add_argument("--stations", metavar="NODES", help="comma-separated charger nodes instead of the busiest")
         if name == "routes":
             q.add_argument("--plan", help="plan JSON of `etruck solve -o` to draw (needs --instance)")
@@ -75,8 +86,8 @@ def register(sub) -> None:
 
 
 def _out(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", required=True, help="figure file: .png, .svg or .pdf")
-    p.add_argument("--dpi", type=int, default=150, help="resolution of a .png")
+    p.add_argument("-o", "--output", required=True, type=output_path, help="figure file: .png, .svg or .pdf")
+    p.add_argument("--dpi", type=positive_int, default=150, help="resolution of a .png")
 
 
 def _check_out(path: str, dpi: int = 150) -> None:
@@ -102,16 +113,10 @@ def _charging(args: argparse.Namespace) -> int:
     _check_out(args.output, args.dpi)
     if not 0.0 <= args.soc0 < 1.0:
         raise InstanceError("--soc0", "soc0", "must be in [0, 1)")
-    if args.hours is not None and args.hours <= 0:
-        raise InstanceError("--hours", "hours", "must be > 0")
-    if args.capacity_kwh is not None and args.capacity_kwh <= 0:
-        raise InstanceError("--capacity-kwh", "capacity_kwh", "must be > 0")
     common = dict(linear_kw=args.linear_kw, soc0=args.soc0, hours=args.hours)
     if args.instance is None:
         if args.charger or args.truck:
             raise InstanceError("--charger", "instance", "--charger and --truck need --instance FILE")
-        if args.peak_kw <= 0 or args.floor_kw < 0 or not 0 < args.efficiency <= 1:
-            raise InstanceError("--peak-kw", "charging", "powers must be > 0 and efficiency in (0, 1]")
         fig = charging_figure(peak_kw=args.peak_kw, floor_kw=args.floor_kw, efficiency=args.efficiency,
                               capacity_kwh=args.capacity_kwh or 400.0, **common)
         return _save(fig, args)
@@ -231,8 +236,6 @@ def _occupancy(args: argparse.Namespace) -> int:
     from ..plots import occupancy_figure
 
     _check_out(args.output, args.dpi)
-    if args.top < 1:
-        raise InstanceError("--top", "top", "must be ≥ 1")
     tr = _instance_and_trace(args)
     stations = [s.strip() for s in args.stations.split(",") if s.strip()] if args.stations else None
     if stations is not None:

@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from ..errors import InstanceError
+from .args import output_path
 
 
 def register(sub) -> None:
@@ -14,7 +15,7 @@ def register(sub) -> None:
     r.add_argument("--reference", help="method for the normalized reward (default: milp if present, else the first)")
     r.add_argument("--format", choices=["markdown", "latex", "csv"], default="markdown")
     r.add_argument("--methods", help="comma-separated subset of methods (in this order)")
-    r.add_argument("-o", "--output", help="write the report here instead of stdout")
+    r.add_argument("-o", "--output", type=output_path, help="write the report here instead of stdout")
     r.set_defaults(run=run)
 
 

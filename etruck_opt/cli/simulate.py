@@ -12,7 +12,7 @@ from dataclasses import asdict
 from typing import Iterator
 
 from ..errors import InstanceError
-from .args import nonneg_int, scenario_source
+from .args import output_path, positive_int, scenario_source, seed_int
 
 TRACE_COLUMNS = ("scenario", "time_h", "truck", "event", "node", "energy_kwh", "status", "ports_in_use", "queue")
 
@@ -22,14 +22,14 @@ def register(sub) -> None:
     p = sub.add_parser("simulate", help="run a policy in the stochastic simulator")
     p.add_argument("file", nargs="?", help="instance file (or use --setting to draw one per scenario)")
     p.add_argument("--policy", default="heuristic", help="heuristic | random | PLAN.json | path.py:Class | …")
-    p.add_argument("--scenarios", type=int, default=1)
-    p.add_argument("--seed", type=nonneg_int, default=0, help="first scenario seed (scenario s uses seed + s)")
+    p.add_argument("--scenarios", type=positive_int, default=1)
+    p.add_argument("--seed", type=seed_int, default=0, help="first scenario seed (scenario s uses seed + s)")
     p.add_argument("--setting", help="draw a fresh instance per scenario (paper protocol), e.g. 10T3S")
     p.add_argument("--network", default="synthetic", help="with --setting: synthetic[:SEED] | DIR | FILE")
     p.add_argument("--mode", choices=["sequential", "flexible"])
     p.add_argument("--deterministic", action="store_true", help="switch the noise off")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    p.add_argument("--trace", help="write the event trace of every scenario to this CSV")
+    p.add_argument("--trace", type=output_path, help="write the event trace of every scenario to this CSV")
     p.add_argument("--force", action="store_true",
                    help="follow a saved plan even if it was made for another instance")
     p.set_defaults(run=run, trucks=None, stops=None)
@@ -38,7 +38,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Simulate the scenarios and print their summary (and write the trace)."""
     from ..policies import load_policy
-    from ..policies.planned import follow_saved_plan, saved_plan_path
+    from ..policies.planned import follow_saved_plan, instance_to_run, saved_plan_path
     from ..sim.engine import Simulator
     from ..sim.metrics import summarize
     from ..sim.runner import run_episode
@@ -48,13 +48,13 @@ def run(args: argparse.Namespace) -> int:
     source = scenario_source(args)
     rows: list[dict] = []
     trace: list[tuple] = []
-    sim = policy = None
+    sim = policy = planned_for = None
     warned: set[str] = set()
     for s in _progress(range(args.scenarios), "simulate", quiet=args.json and not sys.stderr.isatty()):
         seed = args.seed + s
         inst = source.make(seed)
         setup_s = 0.0
-        if sim is None or inst is not sim.instance:
+        if sim is None or inst is not planned_for:
             # a new instance (or the first): planners plan it, so their solve time counts as exec time
             t0 = time.perf_counter()
             # the policy seed is the run seed; reset() gets the scenario
@@ -65,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
                 policy = load_policy(args.policy, inst, args.seed)
             setup_s = time.perf_counter() - t0
             _say_if_planless(policy, args.policy, warned)
-            sim = Simulator(inst, trace=bool(args.trace), deterministic=True if args.deterministic else None)
+            sim = Simulator(instance_to_run(inst, policy, args.policy), trace=bool(args.trace),
+                            deterministic=True if args.deterministic else None)
+            planned_for = inst
         m = run_episode(sim, policy, seed)
         rows.append({"scenario": seed, **m.row(), "exec_time_s": m.exec_time_s + setup_s})
         trace.extend((seed, *r) for r in sim.trace_rows)

@@ -10,6 +10,8 @@ import argparse
 import json
 import sys
 
+from .args import nonneg_float, output_path, positive_float, positive_int, seed_int
+
 EXIT_NO_PLAN = 3
 
 
@@ -22,10 +24,10 @@ def register(sub) -> None:
     p.add_argument("file", help="instance file")
     p.add_argument("--method", default="milp", choices=method_names(), help="the planner")
     p.add_argument("--mode", choices=["sequential", "flexible"], help="override every truck's order mode")
-    p.add_argument("--time-limit", type=float, default=60.0, help="seconds")
-    p.add_argument("--mip-gap", type=float, default=1e-4, help="relative gap at which the MILP stops")
-    p.add_argument("--threads", type=int, default=1, help="solver threads")
-    p.add_argument("--seed", type=int, default=0, help="solver seed")
+    p.add_argument("--time-limit", type=positive_float, default=60.0, help="seconds")
+    p.add_argument("--mip-gap", type=nonneg_float, default=1e-4, help="relative gap at which the MILP stops")
+    p.add_argument("--threads", type=positive_int, default=1, help="solver threads")
+    p.add_argument("--seed", type=seed_int, default=0, help="solver seed")
     p.add_argument("--no-port-capacity", action="store_true", help="the paper's decoupled per-truck model")
     p.add_argument("--discrete", action="store_true", help="charge durations from the instance's set only")
     p.add_argument("--max-chargers-per-leg", type=int, default=2, help="0, 1 or 2")
@@ -33,7 +35,7 @@ def register(sub) -> None:
                    help="then re-optimise each route's charge amounts with cvxpy (routes fixed)")
     p.add_argument("--verbose", action="store_true", help="solver log on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object (summary and routes) on stdout")
-    p.add_argument("-o", "--output", help="write the plan as JSON")
+    p.add_argument("-o", "--output", type=output_path, help="write the plan as JSON")
     p.set_defaults(run=run)
 
 

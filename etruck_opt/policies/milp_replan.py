@@ -24,7 +24,7 @@ from ..solvers.milp.context import Ctx
 from ..solvers.milp.specs import flexible_spec, sequential_spec
 from ..solvers.milp.types import Settings
 from .heuristic import FleetHeuristic
-from .spec import parse_options
+from .spec import option_number, parse_options
 
 DEFAULT_CHARGE_ESTIMATE_H = 1.0
 
@@ -191,9 +191,12 @@ class MilpReplan:
 def replan_policy(instance: Any = None, arg: str | None = None, seed: int = 0) -> MilpReplan:
     """The `milp-replan` policy from its spec options (time_limit, mip_gap, threads, seed, k, mode)."""
     opts = parse_options(arg)
-    return MilpReplan(time_limit=float(opts.get("time_limit", 10.0)), mip_gap=float(opts.get("mip_gap", 1e-4)),
-                      threads=int(opts.get("threads", 1)), seed=int(opts.get("seed", seed)),
-                      max_chargers_per_leg=int(opts.get("max_chargers_per_leg", opts.get("k", 2))),
+    per_leg = option_number(opts, "max_chargers_per_leg", 2, integer=True, low=0, high=2)
+    return MilpReplan(time_limit=option_number(opts, "time_limit", 10.0, low=0, strict_low=True),
+                      mip_gap=option_number(opts, "mip_gap", 1e-4, low=0),
+                      threads=option_number(opts, "threads", 1, integer=True, low=1),
+                      seed=option_number(opts, "seed", seed, integer=True, low=0, high=2 ** 63 - 1),
+                      max_chargers_per_leg=option_number(opts, "k", per_leg, integer=True, low=0, high=2),
                       mode=opts.get("mode"))
 
 

@@ -17,10 +17,11 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from ..errors import InstanceError
+from ..errors import InstanceError, SolverError
 from ..plan import Plan, PlanFollower, instance_fingerprint
 from ..solvers import solve_instance
-from .spec import parse_options, truthy
+from ..solvers.heuristics.routes import assign_routes
+from .spec import option_number, parse_options, truthy
 
 PLANNER_TIME_LIMIT_S = 10.0
 
@@ -31,11 +32,14 @@ def milp_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
         raise InstanceError("--policy", "policy", "the milp policy needs the instance to plan")
     opts = parse_options(arg)
     port = not truthy(opts.pop("noports", "0")) and truthy(opts.pop("port_capacity", "1"))
-    kw = dict(mode=opts.pop("mode", None), time_limit=float(opts.pop("time_limit", 60.0)),
-              mip_gap=float(opts.pop("mip_gap", 1e-4)), threads=int(opts.pop("threads", 1)),
-              seed=int(opts.pop("seed", seed)), verbose=truthy(opts.pop("verbose", "0")), port_capacity=port,
-              discrete=truthy(opts.pop("discrete", "0")),
-              max_chargers_per_leg=int(opts.pop("k", opts.pop("max_chargers_per_leg", 2))))
+    per_leg = option_number(opts, "max_chargers_per_leg", 2, integer=True, low=0, high=2)
+    kw = dict(mode=opts.pop("mode", None),
+              time_limit=option_number(opts, "time_limit", 60.0, low=0, strict_low=True),
+              mip_gap=option_number(opts, "mip_gap", 1e-4, low=0),
+              threads=option_number(opts, "threads", 1, integer=True, low=1),
+              seed=option_number(opts, "seed", seed, integer=True, low=0, high=2 ** 63 - 1),
+              verbose=truthy(opts.pop("verbose", "0")), port_capacity=port, discrete=truthy(opts.pop("discrete", "0")),
+              max_chargers_per_leg=option_number(opts, "k", per_leg, integer=True, low=0, high=2))
     if opts:
         raise InstanceError("--policy", "policy", f"unknown milp option(s): {', '.join(sorted(opts))}")
     follower = PlanFollower(solve_instance(instance, "milp", **kw))
@@ -99,10 +103,7 @@ def planner_time_limit(method: str, arg: str | None) -> float:
             continue
         if key != "time_limit":
             raise InstanceError("--policy", "policy", f"unknown {method} option {key!r} (known: time_limit)")
-        try:
-            time_limit = float(value)
-        except ValueError:
-            raise InstanceError("--policy", "policy", f"time_limit={value!r} is not a number") from None
+        time_limit = option_number({key: value}, key, time_limit, low=0, strict_low=True)
     return time_limit
 
 
@@ -134,3 +135,26 @@ def ortools_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
 def construct_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
     """Plan with the sweep / nearest-neighbour construction, then follow."""
     return follow_planner("construct", instance, arg, seed)
+
+
+POOL_METHODS = ("ortools", "construct", "nn2opt", "nn2opt+")
+
+
+def instance_to_run(inst: Any, policy: Any, spec: str) -> Any:
+    """The instance the simulator runs for `policy`: an instance without a delivery pool as it is;
+    with one, the policy's plan with its routes as trucks (`assign_routes`). A policy without a plan
+    cannot serve pooled deliveries: refused, naming the methods that can."""
+    if not inst.deliveries_pool:
+        return inst
+    plan = getattr(policy, "plan", None)
+    if plan is None:
+        raise InstanceError(spec, "policy", f"needs every delivery assigned to a truck; this instance has "
+                                            f"{len(inst.deliveries_pool)} in its pool: use a planner that assigns "
+                                            f"them ({', '.join(POOL_METHODS)}) or a plan saved by one")
+    if not plan.routes:
+        raise InstanceError(spec, "plan", f"no routes for the pooled deliveries ({plan.status}: "
+                                          f"{plan.reason or 'no reason given'})")
+    try:
+        return assign_routes(inst, plan)
+    except SolverError as exc:
+        raise InstanceError(spec, "plan", str(exc)) from None

@@ -119,3 +119,11 @@ def test_option_values_are_range_checked_by_the_parser(tmp_path, args, flag):
     line = one_line_exit_2(etruck(*args, cwd=tmp_path))
     assert flag in line
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+@pytest.mark.parametrize("spec, option", [("milp:time_limit=abc", "time_limit"), ("milp:time_limit=nan", "time_limit"),
+                                          ("milp:k=7", "k"), ("ortools:time_limit=inf", "time_limit"),
+                                          ("milp-replan:mip_gap=-1", "mip_gap")])
+def test_method_options_are_checked(spec, option):
+    line = one_line_exit_2(etruck("simulate", "instances/1T3S.json", "--policy", spec))
+    assert f"{option}=" in line

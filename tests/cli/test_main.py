@@ -39,9 +39,7 @@ def test_build_parser_has_every_verb():
 def test_bad_arguments_are_one_line_exit_2(capsys):
     from etruck_opt.cli import main
 
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", "--seed", "-1"])
-    assert exc.value.code == 2
+    assert main(["simulate", "--seed", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("etruck simulate: arguments:")
 
@@ -79,9 +77,7 @@ def test_version_is_the_package_version(capsys):
     import etruck_opt
     from etruck_opt.cli import main
 
-    with pytest.raises(SystemExit) as exc:
-        main(["--version"])
-    assert exc.value.code == 0
+    assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"etruck {etruck_opt.__version__}"
     assert etruck_opt.__version__ == version("etruck-opt")
 

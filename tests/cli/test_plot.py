@@ -78,6 +78,10 @@ def test_charging_curve_of_an_instance_charger(tmp_path, capsys):
     (["routes", "--plan", "{ten}", "--instance", TEN], "(file)"),
     (["occupancy", "{bad}"], "the trace is inconsistent at charger c00"),
     (["gantt", "--instance", ONE, "-o", "x.png", "--dpi", "5"], "--dpi: dpi: must be in 20..1200"),
+    (["gantt", "--instance", ONE, "-o", "x.txt"], "x.txt: -o: the figure file must end in .png, .svg, .pdf"),
+    (["gantt", "--instance", ONE, "-o", "no/such/dir/x.png"], "the folder no/such/dir does not exist"),
+    (["charging-curve", "--efficiency", "1.5"], "1.5 must be in (0, 1]"),
+    (["occupancy", "--instance", ONE, "--top", "0"], "0 must be ≥ 1"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, says, traces, tmp_path, capsys):
     bad = tmp_path / "bad.csv"
@@ -87,7 +91,11 @@ def test_bad_input_is_one_line_and_exit_2(argv, says, traces, tmp_path, capsys):
     if "-o" not in argv:
         argv += ["-o", str(tmp_path / "x.png")]
     capsys.readouterr()
-    assert main(["plot", *argv]) == 2
+    try:
+        code = main(["plot", *argv])
+    except SystemExit as exc:  # the parser's own checks exit at once
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert says in err

@@ -116,9 +116,7 @@ def test_a_plan_that_leaves_deliveries_unserved_is_not_feasible(tmp_path, capsys
 
 
 def test_help_lists_the_methods_and_defaults(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["solve", "--help"])
-    assert exc.value.code == 0
+    assert main(["solve", "--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
     assert "{construct,milp,nn2opt,nn2opt+,ortools}" in out and "the planner (default: milp)" in out
     assert "(default: 60.0)" in out
