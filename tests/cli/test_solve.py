@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import math
 
-import pytest
-
 from etruck_opt.cli import main
 from etruck_opt.instance import save_instance
 from etruck_opt.plan import Plan, Step, TruckRoute
