@@ -53,65 +53,47 @@ class OneLineParser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def nonneg_int(text: str) -> int:
-    """argparse type: an integer ≥ 0 (seeds, counts)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text} must be ≥ 0")
-    return v
-
-
-def _number(text: str, kind: type) -> float | int:
+def _number(text: str, kind: type, ok, bound: str) -> float | int:
+    """`text` as a finite `kind` for which `ok(value)` holds, else an argparse error saying `bound`."""
     try:
         v = kind(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
     if kind is float and not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"{text} must be {bound}")
     return v
+
+
+def nonneg_int(text: str) -> int:
+    """argparse type: an integer ≥ 0 (seeds, counts)."""
+    return _number(text, int, lambda v: v >= 0, "≥ 0")
 
 
 def positive_int(text: str) -> int:
     """argparse type: an integer ≥ 1 (steps, environments, sizes)."""
-    v = _number(text, int)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text} must be ≥ 1")
-    return v
+    return _number(text, int, lambda v: v >= 1, "≥ 1")
 
 
 def seed_int(text: str) -> int:
     """argparse type: a seed, an integer in [0, 2^63)."""
-    v = nonneg_int(text)
-    if v >= 2 ** 63:
-        raise argparse.ArgumentTypeError(f"{text} must be < 2^63")
-    return v
+    return _number(text, int, lambda v: 0 <= v < 2 ** 63, "in [0, 2^63)")
 
 
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0 (time limits, rates, speeds)."""
-    v = _number(text, float)
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"{text} must be > 0")
-    return v
+    return _number(text, float, lambda v: v > 0, "> 0")
 
 
 def nonneg_float(text: str) -> float:
     """argparse type: a finite number ≥ 0 (gaps, coefficients)."""
-    v = _number(text, float)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text} must be ≥ 0")
-    return v
+    return _number(text, float, lambda v: v >= 0, "≥ 0")
 
 
 def unit_float(text: str) -> float:
     """argparse type: a number in (0, 1] (discount factors)."""
-    v = _number(text, float)
-    if not 0 < v <= 1:
-        raise argparse.ArgumentTypeError(f"{text} must be in (0, 1]")
-    return v
+    return _number(text, float, lambda v: 0 < v <= 1, "in (0, 1]")
 
 
 def output_path(text: str) -> str:

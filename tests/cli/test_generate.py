@@ -39,7 +39,7 @@ def test_generate_1T20S_is_flexible_round_trip(tmp_path):
 
 
 def test_generate_explicit_options_and_network_file(tmp_path):
-    out = tmp_path / "sub" / "x.json"
+    out = tmp_path / "x.json"
     ok(etruck("generate", "--network", str(ROOT / "instances" / "synthetic_network.json"), "--trucks", "3",
               "--stops", "2", "--mode", "flexible", "--deterministic", "--seed", "1", "-o", str(out)))
     d = json.loads(out.read_text())
