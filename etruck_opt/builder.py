@@ -547,7 +547,8 @@ class Result:
         from .solvers.heuristics.routes import assign_routes
 
         if not self.is_feasible():
-            raise SolverError(f"no feasible plan to simulate ({self.plan.status}: {self.plan.reason or 'no routes'})")
+            raise SolverError(f"no feasible plan to simulate ({self.plan.status}: {self.plan.reason or 'no routes'})",
+                              "status", "plan")
         inst = assign_routes(self.instance, self.plan) if self.instance.deliveries_pool else self.instance
         sim = Simulator(inst)
         follower = PlanFollower(self.plan)

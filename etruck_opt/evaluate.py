@@ -358,7 +358,7 @@ def _run_chunk(ctx: dict, chunk: list[tuple]) -> dict:
     except InstanceError as exc:
         return {"rows": rows, "error": ("instance", (exc.file, exc.field, exc.reason), unit, "")}
     except SolverError as exc:
-        return {"rows": rows, "error": ("solver", (str(exc),), unit, "")}
+        return {"rows": rows, "error": ("solver", (exc.reason, exc.field, exc.file), unit, "")}
     except Exception as exc:  # a policy's bug: report which unit, keep the finished rows
         return {"rows": rows, "error": ("other", (f"{type(exc).__name__}: {exc}",), unit, traceback.format_exc())}
     return {"rows": rows}
@@ -434,8 +434,8 @@ def _backend_ray(ctx: dict, chunks: list, workers: int, ray_address: str | None,
     try:
         import ray
     except ImportError:
-        raise SolverError("the ray backend needs Ray: pip install -e \".[ray]\" "
-                          "(or pip install \"ray[default]\")") from None
+        raise SolverError("needs Ray: pip install -e \".[ray]\" (or pip install \"ray[default]\")",
+                          "backend", "--backend ray") from None
     import logging
     import uuid
 

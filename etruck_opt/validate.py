@@ -63,6 +63,8 @@ def check_semantics(inst: Any, source: Any) -> None:
     """Check what the schema cannot: node names, battery bounds, reachable stops, curves, noise ranges."""
     net = inst.network
     idx = net.index
+    if not inst.trucks and not inst.deliveries_pool:
+        raise InstanceError(source, "trucks", "no trucks and no pooled deliveries: there is nothing to plan")
 
     def node(name: str, field: str) -> int:
         if name not in idx:

@@ -16,6 +16,12 @@ def run(args: argparse.Namespace) -> int:
     from ..instance import load_instance
 
     inst = load_instance(args.file)
+    pool = ""
+    if inst.deliveries_pool:
+        fleet = dict(inst.fleet)
+        limits = ", ".join(f"{k} {fleet[k]:g}" for k in ("max_trucks", "battery_kwh", "max_duration_h")
+                           if isinstance(fleet.get(k), (int, float)))
+        pool = f", {len(inst.deliveries_pool)} pooled deliveries" + (f" (fleet: {limits})" if limits else "")
     print(f"{args.file}: ok ({len(inst.trucks)} trucks, {len(inst.chargers)} chargers, "
-          f"{inst.network.n} nodes, {sum(len(t.deliveries) for t in inst.trucks)} deliveries)")
+          f"{inst.network.n} nodes, {sum(len(t.deliveries) for t in inst.trucks)} deliveries{pool})")
     return 0

@@ -157,4 +157,4 @@ def instance_to_run(inst: Any, policy: Any, spec: str) -> Any:
     try:
         return assign_routes(inst, plan)
     except SolverError as exc:
-        raise InstanceError(spec, "plan", str(exc)) from None
+        raise InstanceError(spec, exc.field, exc.reason) from None

@@ -138,14 +138,15 @@ def optimize_route_charging(inst: Any, truck: int, route: list, *, b0: float | N
     idx = inst.network.index
     nodes = [idx[r] if isinstance(r, str) else int(r) for r in route]
     if len(nodes) < 2:
-        raise SolverError("a route needs at least two nodes")
+        raise SolverError("needs at least two nodes", "route", "fixed-route charging")
     cap, bmin = tr.battery_kwh, tr.min_energy_kwh
     b0 = tr.initial_energy_kwh if b0 is None else b0
     e, ehat = [], []
     drive = 0.0
     for u, v in zip(nodes, nodes[1:]):
         if not np.isfinite(ctx.time[u, v]):
-            raise SolverError(f"no edge {inst.network.nodes[u]} → {inst.network.nodes[v]}")
+            raise SolverError(f"no edge {inst.network.nodes[u]} → {inst.network.nodes[v]}", "route",
+                              "fixed-route charging")
         e.append(float(ctx.energy[u, v]))
         ehat.append(float(ctx.energy_alpha[u, v]))
         drive += float(ctx.time[u, v])
@@ -293,8 +294,9 @@ def polish_charging(inst: Any, plan: Any) -> Any:
     if not plan.routes or plan.status not in ("optimal", "feasible"):
         return plan
     if dict(plan.info).get("discrete") or inst.deliveries_pool:
-        raise SolverError("--polish: needs continuous charge targets on an instance without a delivery pool "
-                          "(methods that can: milp, nn2opt, nn2opt+, ortools, construct, without --discrete)")
+        raise SolverError("needs continuous charge targets on an instance without a delivery pool "
+                          "(methods that can: milp, nn2opt, nn2opt+, ortools, construct, without --discrete)",
+                          "plan", "--polish")
     before = plan.predicted_totals()["total_time_h"]
     polished = polish_plan(inst, plan)
     after = polished.predicted_totals()["total_time_h"]

@@ -45,16 +45,16 @@ def _options(kw: dict) -> dict:
              "max_chargers_per_leg", "n_starts", "ortools_share", "duration_tol_h"}
     bad = set(kw) - known
     if bad:
-        raise SolverError(f"unknown option(s): {', '.join(sorted(bad))}")
+        raise SolverError(f"unknown option(s): {', '.join(sorted(bad))}", "options", "planner")
     K = kw.get("max_chargers_per_leg", 2)
     if K not in (0, 1, 2):
-        raise SolverError(f"max_chargers_per_leg must be 0, 1 or 2 (got {K})")
+        raise SolverError(f"must be 0, 1 or 2 (got {K})", "max_chargers_per_leg", "planner")
     mode = kw.get("mode")
     if mode not in (None, "sequential", "flexible"):
-        raise SolverError(f"mode must be 'sequential' or 'flexible' (got {mode!r})")
+        raise SolverError(f"must be 'sequential' or 'flexible' (got {mode!r})", "mode", "planner")
     tl = kw.get("time_limit", 60.0)
     if tl is None or tl <= 0:
-        raise SolverError(f"time_limit must be > 0 (got {tl})")
+        raise SolverError(f"must be > 0 (got {tl})", "time_limit", "planner")
     return kw
 
 

@@ -50,7 +50,7 @@ def planner(method: str) -> Callable[..., Any]:
     """The planner function registered under `method` (imported on first use)."""
     fn = METHODS.get(method)
     if fn is None:
-        raise SolverError(f"--method: method: unknown {method!r} (known: {', '.join(method_names())})")
+        raise SolverError(f"unknown {method!r} (known: {', '.join(method_names())})", "method", "--method")
     if isinstance(fn, str):
         module, _, name = fn.partition(":")
         fn = METHODS[method] = getattr(importlib.import_module(module), name)

@@ -127,3 +127,24 @@ def test_option_values_are_range_checked_by_the_parser(tmp_path, args, flag):
 def test_method_options_are_checked(spec, option):
     line = one_line_exit_2(etruck("simulate", "instances/1T3S.json", "--policy", spec))
     assert f"{option}=" in line
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"chargers__0__curve__efficiency": 1e-320}, "chargers[0].curve.efficiency"),
+    ({"chargers__0__curve__peak_kw": 1e-300}, "chargers[0].curve.peak_kw"),
+])
+def test_physically_meaningless_magnitudes_are_refused_by_bounds(tmp_path, change, field):
+    p = tmp_path / "tiny.json"
+    p.write_text(instance_text(**change))
+    assert one_line_exit_2(etruck("validate", str(p))).startswith(f"{p}: {field}:")
+
+
+def test_an_instance_without_trucks_or_pool_is_refused(tmp_path):
+    p = tmp_path / "empty.json"
+    p.write_text(instance_text(trucks=[]))
+    assert one_line_exit_2(etruck("validate", str(p))).startswith(f"{p}: trucks:")
+
+
+def test_solver_errors_have_the_file_field_reason_shape():
+    line = one_line_exit_2(etruck("solve", "instances/1T3S.json", "--max-chargers-per-leg", "5"))
+    assert line == "milp: max_chargers_per_leg: must be 0, 1 or 2 (got 5)"

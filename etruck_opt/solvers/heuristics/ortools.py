@@ -110,7 +110,7 @@ def solve_routing(inst: Instance, time_limit_s: float = 10.0, *, mode: str | Non
     try:
         from ortools.constraint_solver import pywrapcp, routing_enums_pb2
     except ImportError as exc:  # pragma: no cover - dependency is required
-        raise SolverError(f"OR-Tools is not installed: {exc}") from None
+        raise SolverError(f"OR-Tools is not installed: {exc}", "dependencies", "ortools") from None
     t_start = time.perf_counter()
     net = inst.network
     alpha = inst.decision.alpha

@@ -50,11 +50,12 @@ def assign_routes(inst: Instance, plan: Plan) -> Instance:
             trucks.append(dataclasses.replace(by_id[r.truck], deliveries=dels, order="sequential"))
             continue
         if not inst.deliveries_pool:
-            raise SolverError(f"plan route {r.truck!r} names no truck of the instance and the instance has no pool")
+            raise SolverError(f"route {r.truck!r} names no truck of the instance and the instance has no pool",
+                              "routes", "plan")
         cap = float(fleet.get("battery_kwh", 400.0))
         start = fleet.get("start", inst.trucks[0].start if inst.trucks else inst.network.nodes[0])
         if start not in idx:
-            raise SolverError(f"fleet start {start!r} is not a network node")
+            raise SolverError(f"{start!r} is not a network node", "fleet.start", "instance")
         trucks.append(Truck(id=r.truck, battery_kwh=cap, min_energy_kwh=float(fleet.get("min_energy_kwh", 0.05 * cap)),
                             initial_energy_kwh=float(fleet.get("initial_energy_kwh", cap)), start=start,
                             deliveries=dels, order="sequential", end=fleet.get("end"),
@@ -67,7 +68,7 @@ def assign_routes(inst: Instance, plan: Plan) -> Instance:
     missing = sorted(pool - served)
     if missing:
         raise SolverError(f"the plan ({plan.status}) leaves {len(missing)} pooled deliveries unserved: "
-                          f"{', '.join(missing[:5])}" + (f" ({plan.reason})" if plan.reason else ""))
+                          f"{', '.join(missing[:5])}" + (f" ({plan.reason})" if plan.reason else ""), "routes", "plan")
     return dataclasses.replace(inst, trucks=tuple(trucks), deliveries_pool=(), fleet=())
 
 

@@ -119,16 +119,17 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
                             "pool, which milp does not plan (it plans deliveries assigned to trucks); methods that "
                             "plan a pool: construct, nn2opt, nn2opt+, ortools")
     if max_chargers_per_leg not in (0, 1, 2):
-        raise SolverError(f"max_chargers_per_leg must be 0, 1 or 2 (got {max_chargers_per_leg})")
+        raise SolverError(f"must be 0, 1 or 2 (got {max_chargers_per_leg})", "max_chargers_per_leg", "milp")
     if mode not in (None, "sequential", "flexible"):
-        raise SolverError(f"mode must be 'sequential' or 'flexible' (got {mode!r})")
+        raise SolverError(f"must be 'sequential' or 'flexible' (got {mode!r})", "mode", "milp")
     if time_limit is None or time_limit <= 0:
-        raise SolverError(f"time_limit must be > 0 (got {time_limit})")
+        raise SolverError(f"must be > 0 (got {time_limit})", "time_limit", "milp")
     unknown = set(extra) - {"tol_frac", "respect_mask", "max_exact", "formulation"}
     if unknown:
-        raise SolverError(f"unknown option(s) for milp: {', '.join(sorted(unknown))}")
+        raise SolverError(f"unknown option(s): {', '.join(sorted(unknown))}", "options", "milp")
     if extra.get("formulation", "auto") not in ("auto", "agg", "disagg", "segments"):
-        raise SolverError(f"formulation must be auto, agg, disagg or segments (got {extra['formulation']!r})")
+        raise SolverError(f"must be auto, agg, disagg or segments (got {extra['formulation']!r})",
+                          "formulation", "milp")
     settings = Settings(K=int(max_chargers_per_leg), discrete=bool(discrete), port_capacity=bool(port_capacity),
                         time_limit=float(time_limit), mip_gap=float(mip_gap), threads=int(threads), seed=int(seed),
                         verbose=bool(verbose), **extra)
@@ -136,7 +137,7 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
         import pyomo.environ  # noqa: F401
         from pyomo.contrib.appsi.solvers import Highs
     except ImportError as exc:  # pragma: no cover - dependency problem
-        raise SolverError(f"the milp method needs pyomo and highspy: {exc}") from None
+        raise SolverError(f"needs pyomo and highspy: {exc}", "dependencies", "milp") from None
     if not Highs().available():  # pragma: no cover
-        raise SolverError("HiGHS is not available to pyomo (pip install highspy)")
+        raise SolverError("HiGHS is not available to pyomo (pip install highspy)", "dependencies", "milp")
     return solve_milp(inst, settings, mode=mode, method="milp")

@@ -40,6 +40,16 @@ def truck_state(ctx: Ctx, i: int, node: int | None, b0: float | None, remaining:
     return truck, s, dels, end, truck.battery_kwh, truck.min_energy_kwh, b0, require
 
 
+def _new_spec(ctx: Ctx, i: int, stops: list[Stop], flexible: bool, b0: float, t0: float,
+              start_charger: int) -> TruckSpec:
+    """Truck i's model data with its stops and no arcs yet (empty when it has nothing to do)."""
+    truck = ctx.inst.trucks[i]
+    return TruckSpec(index=i, stops=stops, arcs={}, terminal=len(stops) - 1, flexible=flexible,
+                     cap=truck.battery_kwh, bmin=truck.min_energy_kwh, b0=b0, t0=t0,
+                     max_finish=truck.max_duration_h, horizon=ctx.inst.decision.max_time_h,
+                     start_charger=start_charger, empty=len(stops) == 1)
+
+
 def sequential_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | None = None, t0: float = 0.0,
                     remaining: list[int] | None = None, start_charger: int = -1,
                     alternatives: int = 0) -> tuple[TruckSpec | None, str]:
@@ -58,11 +68,8 @@ def sequential_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | No
         stops.append(Stop(d, "delivery", ctx.unload[d], lb if lb < float("inf") else 0.0))
     if end is not None and end != stops[-1].node:
         stops.append(Stop(end, "end"))
-    spec = TruckSpec(index=i, stops=stops, arcs={}, terminal=len(stops) - 1, flexible=False, cap=cap, bmin=bmin,
-                     b0=b0, t0=t0, max_finish=truck.max_duration_h, horizon=inst.decision.max_time_h,
-                     start_charger=start_charger)
-    if len(stops) == 1:
-        spec.empty = True
+    spec = _new_spec(ctx, i, stops, False, b0, t0, start_charger)
+    if spec.empty:
         return spec, ""
     names = inst.network.nodes
     for p in range(len(stops) - 1):
@@ -95,11 +102,8 @@ def flexible_spec(ctx: Ctx, i: int, *, node: int | None = None, b0: float | None
         stops.append(Stop(end, "end"))
     elif dels:
         stops.append(Stop(-1, "sink"))
-    spec = TruckSpec(index=i, stops=stops, arcs={}, terminal=len(stops) - 1, flexible=True, cap=cap, bmin=bmin,
-                     b0=b0, t0=t0, max_finish=truck.max_duration_h, horizon=inst.decision.max_time_h,
-                     start_charger=start_charger)
-    if len(stops) == 1:
-        spec.empty = True
+    spec = _new_spec(ctx, i, stops, True, b0, t0, start_charger)
+    if spec.empty:
         return spec, ""
     term = len(stops) - 1
     dpos = list(range(1, 1 + len(dels)))
