@@ -10,9 +10,13 @@ def test_mutants_are_accepted_or_refused_in_one_line(tmp_path):
     assert report.refused > 50 and report.accepted > 20  # the mutations reach both outcomes
 
 
-def test_mutants_are_reproducible():
+def test_mutants_are_reproducible_and_vary():
     import random
 
-    a = [mutate(base_document(), random.Random(3)) for _ in range(1)]
-    b = [mutate(base_document(), random.Random(3)) for _ in range(1)]
-    assert a == b
+    def draw(seed):
+        rng = random.Random(seed)
+        return [mutate(base_document(), rng) for _ in range(30)]
+
+    a = draw(3)
+    assert a == draw(3)  # same seed, same mutants, in any process
+    assert a != draw(4) and len(set(a)) > 20  # other seeds and successive draws differ

@@ -286,6 +286,10 @@ def polish_plan(inst: Any, plan: Any) -> Any:
     return replace(plan, routes=routes, method=plan.method + "+cvx", objective=total)
 
 
+POLISH_NEEDS = ("needs continuous charge targets on an instance without a delivery pool "
+                "(methods that can: milp, nn2opt, nn2opt+, ortools, construct, without --discrete)")
+
+
 def polish_charging(inst: Any, plan: Any) -> Any:
     """`plan` with every route's charge amounts re-optimised (`polish_plan`), kept only when its
     predicted total time is no worse; the status stays the plan's, the gap is recomputed."""
@@ -294,9 +298,7 @@ def polish_charging(inst: Any, plan: Any) -> Any:
     if not plan.routes or plan.status not in ("optimal", "feasible"):
         return plan
     if dict(plan.info).get("discrete") or inst.deliveries_pool:
-        raise SolverError("needs continuous charge targets on an instance without a delivery pool "
-                          "(methods that can: milp, nn2opt, nn2opt+, ortools, construct, without --discrete)",
-                          "plan", "--polish")
+        raise SolverError(POLISH_NEEDS, "plan", "--polish")
     before = plan.predicted_totals()["total_time_h"]
     polished = polish_plan(inst, plan)
     after = polished.predicted_totals()["total_time_h"]

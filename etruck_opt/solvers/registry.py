@@ -87,6 +87,10 @@ def solve_instance(inst: Any, method: str = "milp", *, mode: str | None = None, 
 
     fn = planner(method)
     check_method_fits(inst, method)
+    if polish and (discrete or inst.deliveries_pool):  # refused before any work is done
+        from .fixed_route import POLISH_NEEDS
+
+        raise SolverError(POLISH_NEEDS, "plan", "--polish")
     plan = fn(inst, mode=mode, time_limit=time_limit, mip_gap=mip_gap, threads=threads, seed=seed,
               verbose=verbose, port_capacity=port_capacity, discrete=discrete,
               max_chargers_per_leg=max_chargers_per_leg, **extra)
