@@ -11,7 +11,7 @@ solve time (target 100T3S ≤ 120 s, queue-free), and planned vs realised waitin
 plan's predicted fleet waiting hours; realised = fleet waiting hours when PlanFollower executes
 the plan in the simulator, noise off and the mean over --scenarios noisy scenario seeds.
 
-    python benchmarks/milp_scale.py [--data DIR] [--seeds 10] [--time-limit 30]
+    python benchmarks/milp_scale.py [--data DIR] [--seeds 10] [--first-seed 0] [--time-limit 30]
                                     [--fleet-seeds 3] [--fleet-time-limit 120] [--scenarios 20]
                                     [--parts 1 2]
 
@@ -65,7 +65,10 @@ def part1(net, ref, seeds: list[int], time_limit: float) -> dict:
               f"{_fmt(_gap_pct(plan), '.2f'):>7} {wall:>8.1f}", flush=True)
     med_gap, med_s = _median([r["gap"] for r in rows]), _median([r["s"] for r in rows])
     n_ok = sum(1 for r in rows if not math.isnan(r["gap"]) and r["gap"] <= TARGET_GAP_PCT + 1e-9)
+    n_plan = sum(1 for r in rows if r["obj"] is not None)
     print(f"{'median':>4} {'':>9} {'':>12} {'':>9} {_fmt(med_gap, '.2f'):>7} {med_s:>8.1f}")
+    print(f"1T20S: {n_ok}/{len(rows)} within {TARGET_GAP_PCT:g} % gap, a plan came back for {n_plan}/{len(rows)}, "
+          f"median gap {_fmt(med_gap, '.2f')} %")
     return {"rows": rows, "median_gap": med_gap, "median_s": med_s, "n_ok": n_ok}
 
 
@@ -117,7 +120,8 @@ def part2(net, ref, n_trucks: int, seeds: list[int], time_limit: float, scenario
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(CALIFORNIA), help="California data folder")
-    ap.add_argument("--seeds", type=int, default=10, help="1T20S instances (seeds 0 … N−1)")
+    ap.add_argument("--seeds", type=int, default=10, help="1T20S instances (seeds FIRST … FIRST+N−1)")
+    ap.add_argument("--first-seed", type=int, default=0, help="the first 1T20S seed (fresh seeds: e.g. 1000)")
     ap.add_argument("--time-limit", type=float, default=30.0, help="1T20S seconds per instance")
     ap.add_argument("--fleet-seeds", type=int, default=3, help="10T3S / 100T3S instances each")
     ap.add_argument("--fleet-time-limit", type=float, default=120.0)
@@ -135,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     t_all = time.perf_counter()
     summary = []
     if 1 in args.parts:
-        r1 = part1(net, ref, list(range(args.seeds)), args.time_limit)
+        r1 = part1(net, ref, list(range(args.first_seed, args.first_seed + args.seeds)), args.time_limit)
         ok = r1["n_ok"] == len(r1["rows"]) and r1["median_s"] <= TARGET_1T20S_MEDIAN_S
         summary.append(f"1T20S: {r1['n_ok']}/{len(r1['rows'])} within {TARGET_GAP_PCT:g} % gap, median gap "
                        f"{_fmt(r1['median_gap'], '.2f')} %, median {r1['median_s']:.1f} s "

@@ -306,6 +306,11 @@ def run_unit(source: ScenarioSource, scenario_seed: int, label: str, spec: str, 
     row["setup_time_s"] = built + timed.reset_s
     row["exec_time_s"] = row["decide_time_s"] + row["setup_time_s"]
     row["wall_time_s"] = wall
+    left_out = getattr(getattr(policy, "plan", None), "unplanned", ())
+    if left_out:  # a partial plan: the trucks it left out did not succeed
+        row["success"] = 0.0
+        row["failures"] = row["failures"] + len(left_out)
+    row["plan_unplanned"] = float(len(left_out))
     stats = getattr(policy, "last_stats", None)
     if isinstance(stats, dict):
         for k, v in stats.items():

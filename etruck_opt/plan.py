@@ -46,7 +46,8 @@ from .errors import InstanceError
 from .util import atomic_write_text, read_json
 
 FORMAT = "etruck-opt/plan"
-STATUSES = ("optimal", "feasible", "infeasible", "time_limit")
+# partial: some trucks have routes, the others are listed in `Plan.unplanned` with their reasons
+STATUSES = ("optimal", "feasible", "partial", "infeasible", "time_limit")
 KINDS = ("drive", "charge", "unload")
 _EPS_H = 1e-9
 _MARGIN_KWH = 1e-6
@@ -88,7 +89,7 @@ class TruckRoute:
 @dataclass(frozen=True)
 class Plan:
     method: str
-    status: str  # optimal | feasible | infeasible | time_limit
+    status: str  # optimal | feasible | partial | infeasible | time_limit
     objective: float | None = None  # the model's objective (total hours, conservative under α)
     bound: float | None = None
     gap: float | None = None
@@ -98,6 +99,7 @@ class Plan:
     instance: str = ""
     info: tuple[tuple[str, Any], ...] = field(default=())  # solver statistics (iterations, conflicts…)
     instance_fingerprint: str = ""  # `instance_fingerprint()` of the instance planned ("" when unknown)
+    unplanned: tuple[tuple[str, str], ...] = ()  # (truck id, reason) of each truck left out of the plan
 
     @property
     def has_routes(self) -> bool:
@@ -132,6 +134,8 @@ class Plan:
         (non-finite numbers as None, so that it is valid JSON)."""
         out = {"method": self.method, "status": self.status, "objective": self.objective, "bound": self.bound,
                "gap": self.gap, "runtime_s": self.runtime_s, "reason": self.reason}
+        if self.unplanned:
+            out["unplanned"] = [{"truck": t, "reason": why} for t, why in self.unplanned]
         if self.routes:
             out.update(self.predicted_totals())
         return json_safe(out)
@@ -168,6 +172,7 @@ class Plan:
             "gap": _num_out(self.gap), "runtime_s": self.runtime_s, "reason": self.reason,
             "info": json_safe({k: v for k, v in self.info}),
             "routes": json_safe([{"truck": r.truck, "steps": [s.to_json() for s in r.steps]} for r in self.routes]),
+            "unplanned": [{"truck": t, "reason": why} for t, why in self.unplanned],
         }
 
     @staticmethod
@@ -290,12 +295,19 @@ def _plan_from_json(d: Any, src: str) -> Plan:
     if not isinstance(info, dict):
         raise InstanceError(src, "info", "must be an object")
     rt = d.get("runtime_s", 0.0)
+    left = d.get("unplanned", [])
+    if not isinstance(left, list) or not all(isinstance(x, dict) and isinstance(x.get("truck"), str)
+                                             and isinstance(x.get("reason", ""), str) for x in left):
+        raise InstanceError(src, "unplanned", "must be a list of {truck, reason} objects")
+    if seen & {x["truck"] for x in left}:
+        raise InstanceError(src, "unplanned", "a truck is both planned and unplanned")
     return Plan(
         method=str(d.get("method", "")), status=status,
         objective=num(d.get("objective"), "objective", True), bound=num(d.get("bound"), "bound", True),
         gap=num(d.get("gap"), "gap", True), runtime_s=num(rt, "runtime_s"), reason=str(d.get("reason", "")),
         routes=tuple(routes), instance=str(d.get("instance", "")), info=tuple(sorted(info.items())),
         instance_fingerprint=_fingerprint_in(d.get("instance_fingerprint", ""), src),
+        unplanned=tuple((x["truck"], x.get("reason", "")) for x in left),
     )
 
 

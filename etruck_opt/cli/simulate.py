@@ -86,9 +86,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _say_if_planless(policy: object, spec: str, warned: set[str]) -> None:
-    """One stderr line when a plan-following policy got no plan: its decisions are then improvised,
-    not the planner's."""
+    """One stderr line when a plan-following policy got no plan (its decisions are then improvised,
+    not the planner's) or a partial one (the trucks it leaves out are not run)."""
     plan = getattr(policy, "plan", None)
+    left_out = getattr(plan, "unplanned", ())
+    if left_out and plan.routes:
+        names = ", ".join(t for t, _ in left_out[:5]) + (" …" if len(left_out) > 5 else "")
+        text = (f"{spec}: plan: partial: {len(left_out)} truck(s) have no route and are not run ({names}); "
+                f"the results below are those of the {len(plan.routes)} planned")
+        if text not in warned:
+            warned.add(text)
+            sys.stderr.write(text + "\n")
+        return
     if plan is None or getattr(plan, "routes", True) or not hasattr(plan, "status"):
         return
     text = (f"{spec}: plan: the planner returned no plan ({plan.status}: {plan.reason or 'no reason given'}); "

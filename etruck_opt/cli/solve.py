@@ -1,7 +1,8 @@
 """`etruck solve FILE --method M`: plan an instance; its summary and routes, `-o PLAN.json`, `--json`.
 
 Exit code 0 when a plan came back (optimal or feasible); 3 when the planner ran but has no feasible
-plan (infeasible, or the time limit passed without one: the status and its reason say which);
+plan for the whole fleet (infeasible, the time limit passed without one, or `partial`: the trucks it
+could not plan are listed with their reasons, and `-o` still writes the plan of the others);
 2 for bad input or options, or an instance the method cannot plan.
 """
 from __future__ import annotations
@@ -61,6 +62,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(json_safe(out), allow_nan=False) + "\n")
     else:
         for k, v in summary.items():
+            if k == "unplanned":
+                for x in v:
+                    print(f"{'unplanned':18} {x['truck']}: {x['reason']}", file=sys.stderr)
+                continue
             print(f"{k:18} {'' if v is None else v}", file=sys.stderr)
         if plan.routes:
             print("", file=sys.stderr)

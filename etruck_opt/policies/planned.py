@@ -14,6 +14,7 @@ before fingerprints existed are followed with a warning line.
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 from typing import Any
 
@@ -143,10 +144,16 @@ POOL_METHODS = ("ortools", "construct", "nn2opt", "nn2opt+")
 def instance_to_run(inst: Any, policy: Any, spec: str) -> Any:
     """The instance the simulator runs for `policy`: an instance without a delivery pool as it is;
     with one, the policy's plan with its routes as trucks (`assign_routes`). A policy without a plan
-    cannot serve pooled deliveries: refused, naming the methods that can."""
+    cannot serve pooled deliveries: refused, naming the methods that can. The trucks a partial plan
+    leaves out (`Plan.unplanned`) are not run."""
+    plan = getattr(policy, "plan", None)
+    if plan is not None and plan.unplanned:  # a partial plan: the trucks it plans run, the others stay home
+        left_out = {t for t, _ in plan.unplanned}
+        inst = dataclasses.replace(inst, trucks=tuple(t for t in inst.trucks if t.id not in left_out))
+        if not inst.trucks and not inst.deliveries_pool:
+            raise InstanceError(spec, "plan", f"the plan ({plan.status}) has no route for any truck: {plan.reason}")
     if not inst.deliveries_pool:
         return inst
-    plan = getattr(policy, "plan", None)
     if plan is None:
         raise InstanceError(spec, "policy", f"needs every delivery assigned to a truck; this instance has "
                                             f"{len(inst.deliveries_pool)} in its pool: use a planner that assigns "

@@ -59,12 +59,12 @@ def _options(kw: dict) -> dict:
 
 
 def _plan(method: str, inst: Instance, status: str, routes: list[TruckRoute], t0: float, reason: str = "",
-          info: dict | None = None, bound: float | None = None) -> Plan:
+          info: dict | None = None, bound: float | None = None, unplanned: tuple = ()) -> Plan:
     """A `Plan` of `method` from its routes; objective = the routes' predicted total hours (none for
     a plan that is not feasible: its routes say what was tried, not what was achieved)."""
     p = Plan(method=method, status=status, routes=tuple(routes), instance=inst.name, reason=reason,
-             runtime_s=time.perf_counter() - t0, info=tuple(sorted((info or {}).items())))
-    if routes and status in ("optimal", "feasible"):
+             runtime_s=time.perf_counter() - t0, info=tuple(sorted((info or {}).items())), unplanned=unplanned)
+    if routes and status in ("optimal", "feasible", "partial"):
         obj = p.predicted_totals()["total_time_h"]
         gap = None
         if bound is not None:
@@ -89,17 +89,19 @@ def exact_charging(inst: Instance, prob: Problem, routes: list[list[int]], time_
     has none or a worse one (the DP plan has no queueing model: used only where ports suffice)."""
     from .milp import plan_milp
 
+    t_in = time.perf_counter()
     derived = routed_instance(inst, prob, routes)
     info = dict(info or {})
+    dp_routes, dp_why = (None, "") if opts.get("discrete") else dp_truck_routes(prob, routes)
+    time_limit -= time.perf_counter() - t_in
     milp = None
     if derived.trucks:
-        milp = plan_milp(derived, mode="sequential", time_limit=max(0.5, time_limit),
+        milp = plan_milp(derived, mode="sequential", time_limit=max(0.05, time_limit),
                          mip_gap=opts.get("mip_gap", 1e-4), threads=opts.get("threads", 1),
                          seed=opts.get("seed", 0), port_capacity=opts.get("port_capacity", True),
                          discrete=opts.get("discrete", False),
                          max_chargers_per_leg=opts.get("max_chargers_per_leg", 2))
     milp_ok = milp is not None and milp.status in ("optimal", "feasible") and bool(milp.routes)
-    dp_routes, dp_why = (None, "") if opts.get("discrete") else dp_truck_routes(prob, routes)
     if dp_routes is not None and (not opts.get("port_capacity", True) or _ports_suffice(inst, dp_routes)):
         dp_total = Plan("dp", "feasible", routes=tuple(dp_routes)).predicted_totals()["total_time_h"]
     else:
@@ -116,12 +118,20 @@ def exact_charging(inst: Instance, prob: Problem, routes: list[list[int]], time_
     if milp_ok:
         info["charging"] = "milp"
         return _plan(method, inst, "feasible", list(milp.routes), t0, milp.reason, info)
+    if milp is not None and milp.status == "partial":  # the trucks it could plan, the others with their reasons
+        info["charging"] = "milp"
+        return _plan(method, inst, "partial", list(milp.routes), t0, milp.reason, info, unplanned=milp.unplanned)
     why = milp.reason if milp is not None else "no feasible charging plan"
     if dp_routes is not None:
         dp_why = "the label DP's charging plan needs more ports than a station has"
     # a MILP that ran out of time proved nothing: the routes may well be chargeable
     status = "time_limit" if milp is not None and milp.status == "time_limit" else "infeasible"
     return _plan(method, inst, status, [], t0, f"{dp_why or 'the routes'}; sequential MILP: {why}", info)
+
+
+# public names of the option check and the plan builder, for planners in other modules (`solvers.hgs`)
+check_options = _options
+make_plan = _plan
 
 
 # ---------------------------------------------------------------------------------- nn2opt
@@ -247,9 +257,7 @@ def plan_nn2opt_plus(inst: Instance, **kw: Any) -> Plan:
             c = u.cost(routes[k])
             if c < INF:
                 routes[k], _ = search.improve_route(k, routes[k], c)
-    why = prob.truck_failure(routes)
-    if why:
-        return _plan("nn2opt+", inst, "infeasible", [], t0, why)
+    # a truck the label DP cannot charge is left to the MILP, which plans it or says why not (partial)
     left = tl - (time.perf_counter() - t0)
     return exact_charging(inst, prob, routes, left, kw, "nn2opt+", t0, {"dp_cost_h": prob.total(routes)})
 
@@ -280,8 +288,5 @@ def plan_construct(inst: Instance, **kw: Any) -> Plan:
     if isinstance(st, Plan):
         return st
     kw, t0, tl, prob, routes, cost = st.kw, st.t0, st.tl, st.prob, st.routes, st.cost
-    why = prob.truck_failure(routes)
-    if why:
-        return _plan("construct", inst, "infeasible", [], t0, why)
     left = tl - (time.perf_counter() - t0)
     return exact_charging(inst, prob, routes, left, kw, "construct", t0, {"dp_cost_h": cost})

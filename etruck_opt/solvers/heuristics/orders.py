@@ -101,8 +101,8 @@ def ortools_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: st
             return OrderSearch(prob, None, "infeasible", "no routes", {}, t0)
         best = routes
     why = prob.truck_failure(best)
-    if why:
-        return OrderSearch(prob, None, "infeasible", why, info, t0)
+    if why:  # the exact charging (MILP) plans that truck or says why not, one truck at a time
+        info["dp_infeasible"] = why
     return OrderSearch(prob, best, "feasible", "", info, t0)
 
 

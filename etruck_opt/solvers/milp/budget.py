@@ -22,6 +22,7 @@ CHAIN_S = 5.0  # seconds at most for the arc model held to one chain of the set-
 # MIP-start orders (`hints`)
 HINT_SHARE = 0.15  # share of the time limit for the OR-Tools order search
 HINT_MAX_S = 4.0  # and at most this many seconds
+HINT_MIN_S = 0.3  # no order search with less than this
 
 # fleet port capacity (`ports`)
 EXACT_SHARE = 0.25  # an exact component gets at most this share of the time limit (at least EXACT_MIN_S)
@@ -29,3 +30,13 @@ EXACT_MIN_S = 5.0
 REPLAN_SHARE = 0.05  # one truck re-planned around the others: this share of the time limit + REPLAN_EXTRA_S
 REPLAN_EXTRA_S = 1.0
 IMPROVE_RESERVE = 0.03  # share of the time limit kept free at the end of the improvement pass (at least 1 s)
+
+# the anytime driver (`driver`)
+INCUMBENT_SHARE = 0.2  # share of the time for the trucks' incumbents (flexible orders improved on the exact cost)
+MIN_SOLVE_S = 0.15  # no MILP is started with less time than this left (its model alone takes about as long)
+NO_INCUMBENT_WEIGHT = 4.0  # a truck without an incumbent gets this many shares of the time left
+FINISH_RESERVE_S = 0.15  # kept back for the plan's actions and nominal replay: this, plus per truck
+FINISH_PER_TRUCK_S = 0.003
+TOUR_K_SHARE = 0.1  # the minimum-energy-tour bound on charger stops: this share of the time limit,
+TOUR_K_MAX_S = 2.0  # and at most this many seconds
+DECOUPLED_SHARE = 0.6  # with ports to share: at most this share of the time for the trucks alone

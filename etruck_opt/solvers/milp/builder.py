@@ -41,6 +41,30 @@ def value(x: Any) -> float:
     return float(v) if v is not None else 0.0
 
 
+class LoadRate:
+    """Seconds per constraint row that handing a model to HiGHS takes on this machine, learnt from
+    the models loaded so far in this process (a cautious prior until the first one)."""
+
+    def __init__(self, prior_s: float = 2e-4):
+        self.per_row = prior_s
+        self.seen = 0
+
+    def seconds(self, rows: int) -> float:
+        """The expected load time of a model with `rows` rows."""
+        return rows * self.per_row
+
+    def observe(self, rows: int, seconds: float) -> None:
+        """Learn from one load (models under 500 rows say little: mostly fixed overhead)."""
+        if rows < 500:
+            return
+        rate = seconds / rows
+        self.per_row = rate if self.seen == 0 else 0.7 * self.per_row + 0.3 * rate
+        self.seen += 1
+
+
+LOAD_RATE = LoadRate()
+
+
 class Builder:
     """Pyomo model-building helpers and the HiGHS run, shared by the arc and the segment model:
     needs `self.m` (v: VarList, y: binary VarList, c: ConstraintList) and `self.settings`."""
@@ -127,10 +151,18 @@ class Builder:
                 solver.config.log_level = logging.INFO
             solver.highs_options = {"threads": int(st.threads), "random_seed": int(st.seed),
                                     "mip_feasibility_tolerance": 1e-8, "primal_feasibility_tolerance": 1e-8}
-        solver.config.time_limit = max(0.05, float(time_limit))
+        t0 = time.perf_counter()
+        t_end = t0 + max(0.05, float(time_limit))
+        if not getattr(self, "_loaded", False):  # handing the model to HiGHS is part of the time limit
+            rows = len(self.m.c)
+            if LOAD_RATE.seconds(rows) > float(time_limit):
+                return SolveResult("time_limit", None, None, 0.0, "no time to load the model")
+            solver.set_instance(self.m)
+            self._loaded = True
+            LOAD_RATE.observe(rows, time.perf_counter() - t0)
+        solver.config.time_limit = max(0.02, t_end - time.perf_counter())
         solver.config.warmstart = bool(warm)
         solver.highs_options["objective_bound"] = float(cutoff) if cutoff is not None else math.inf
-        t0 = time.perf_counter()
         res = solver.solve(self.m)
         runtime = time.perf_counter() - t0
         tc = str(res.termination_condition).rsplit(".", 1)[-1]

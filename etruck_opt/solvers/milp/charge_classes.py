@@ -107,7 +107,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
             nonlocal best_obj, best_arcs, saved
             cutoff = best_obj
             r2 = arc.solve_restricted(lambda i, p, q, o: (q, o.chargers) in allowed.get(p, ()),
-                                      max(0.5, min(CHAIN_S, budget.left())), cutoff=cutoff + 1e-6)
+                                      max(0.05, min(CHAIN_S, budget.left())), cutoff=cutoff + 1e-6)
             if r2.objective is not None and r2.objective < best_obj - 1e-9:
                 best_obj, saved = r2.objective, saved_values(arc)
                 best_arcs = arc.extract()[0].arcs()
@@ -153,7 +153,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         arcs = list(zip([0] + order, order + [spec.terminal]))
         if r.objective is not None and r.objective < best_obj - 1e-7 and arcs != best_arcs and \
                 sorted(order) == dels:
-            r2 = arc.solve_order({spec.index: arcs}, max(0.5, min(SEG_ORDER_S, budget.left())))
+            r2 = arc.solve_order({spec.index: arcs}, max(0.05, min(SEG_ORDER_S, budget.left())))
             if r2.has_solution and r2.objective < best_obj - 1e-9:
                 best_obj, best_arcs = r2.objective, arcs
                 saved = saved_values(arc)
@@ -178,7 +178,7 @@ def solve_segments(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: flo
         if bound == math.inf:
             return SolveResult("infeasible", None, None, time_left - max(0.0, budget.left()),
                                "segments", tuple(info))
-        return arc.solve(max(0.5, budget.left()), hints=None)
+        return arc.solve(max(0.05, budget.left()), hints=None)
     if sp_bound is not None:
         bound = sp_bound if bound is None else max(bound, sp_bound)
     bound = None if bound is None else min(best_obj, bound)

@@ -6,13 +6,26 @@ from typing import Any
 
 from ...errors import InstanceError, SolverError
 from ...plan import Plan, TruckRoute
+from ..core.deadline import Deadline
 from ..core.result import SolveResult
 from .actions import drop_idle_visit, fleet_replay, make_safe, plan_actions
-from .budget import HINT_MAX_S, HINT_SHARE
+from .budget import (
+    DECOUPLED_SHARE,
+    FINISH_PER_TRUCK_S,
+    FINISH_RESERVE_S,
+    HINT_MAX_S,
+    HINT_SHARE,
+    INCUMBENT_SHARE,
+    MIN_SOLVE_S,
+    NO_INCUMBENT_WEIGHT,
+    TOUR_K_MAX_S,
+    TOUR_K_SHARE,
+)
 from .context import Ctx
 from .hints import order_hints
+from .incumbent import Incumbent, Incumbents
 from .portfolio import diagnose, solve_truck
-from .ports import PortCoupling
+from .ports import PortCoupling, station_conflicts
 from .specs import flexible_spec, n_deliveries, sequential_spec, tour_k_min
 from .types import FULL_DFJ, Settings, TruckSolution, TruckSpec
 
@@ -21,23 +34,30 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
                specs: list[TruckSpec] | None = None) -> Plan:
     """Solve the fleet (each truck sequential or flexible per `mode` or its own order) into a Plan.
 
-    Every truck is solved alone (their bounds add up to a valid fleet bound), then the port loop
-    makes the stations' use feasible, then the routes become actions, made strictly safe, and are
-    replayed nominally into the plan's steps.
+    Every truck first gets an incumbent (`incumbent`: the label DP's charging of a heuristic
+    order), then the MILP alone for the trucks whose incumbent is not proven (their bounds add
+    up to a valid fleet bound), each given a share of the time left; then the port loop makes
+    the stations' use feasible; then the routes become actions, made strictly safe, and are
+    replayed nominally into the plan's steps. A truck with neither a MILP route nor an
+    incumbent is left out with its reason (status `partial`). The whole solve, model building
+    included, ends within the time limit (plus a fraction of a second).
     """
     t_start = time.perf_counter()
-    deadline = t_start + settings.time_limit
+    budget = Deadline(settings.time_limit)
     ctx = Ctx(inst, settings)
     base_info = (("alpha", ctx.alpha), ("discrete", settings.discrete), ("port_capacity", settings.port_capacity),
                  ("max_chargers_per_leg", settings.K))
+    unplanned: dict[int, str] = {}
 
     def done(status: str, reason: str = "", obj=None, bound=None, routes=(), info=()) -> Plan:
         gap = None
         if obj is not None and bound is not None:
             gap = max(0.0, (obj - bound) / max(1e-9, abs(obj)))
+        left_out = tuple((inst.trucks[i].id, why) for i, why in sorted(unplanned.items()))
         return Plan(method=method, status=status, objective=obj, bound=bound, gap=gap,
                     runtime_s=time.perf_counter() - t_start, reason=reason, routes=tuple(routes),
-                    instance=inst.name, info=tuple(sorted(dict(base_info + tuple(info)).items())))
+                    instance=inst.name, info=tuple(sorted(dict(base_info + tuple(info)).items())),
+                    unplanned=left_out)
 
     if specs is None:
         specs = []
@@ -45,39 +65,76 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
             build = flexible_spec if (mode or truck.order) == "flexible" else sequential_spec
             spec, why = build(ctx, i)
             if spec is None:
-                return done("infeasible", why)
-            specs.append(spec)
-    by_index = {s.index: s for s in specs}
-    hints = None
+                unplanned[i] = why
+            else:
+                specs.append(spec)
+    if not specs:
+        return done("infeasible", _left_out_reason(inst, unplanned))
+    work = budget.before(FINISH_RESERVE_S + FINISH_PER_TRUCK_S * len(specs))
+    hints: dict[int, list] = {}
     # an OR-Tools visiting order as MIP start for large flexible trucks that must charge
-    if any(s.flexible and not s.empty and n_deliveries(s) > FULL_DFJ and tour_k_min(s) > 0 for s in specs):
-        hints = order_hints(ctx, specs, min(HINT_MAX_S, HINT_SHARE * settings.time_limit))
+    k_cap = min(TOUR_K_MAX_S, TOUR_K_SHARE * settings.time_limit)
+    if any(s.flexible and not s.empty and n_deliveries(s) > FULL_DFJ and tour_k_min(s, k_cap) > 0 for s in specs):
+        hints = order_hints(ctx, specs, min(HINT_MAX_S, HINT_SHARE * settings.time_limit, work.left()))
+    incs = _incumbents(ctx, specs, mode, settings, work, hints)
+    for i, inc in incs.items():  # the better of the hint's order and the truck's own, charged by the DP
+        hints[i] = inc.sol.arcs()
     sols: dict[int, TruckSolution] = {}
     comp_res: dict[int, SolveResult] = {}
     n_solves = 0
+    todo = []
     for spec in specs:
+        inc = incs.get(spec.index)
         if spec.empty:  # nothing to do: finishes where it starts
             sols[spec.index] = TruckSolution(spec.index, (), (), spec.t0, None)
             comp_res[spec.index] = SolveResult("optimal", spec.t0, spec.t0, 0.0)
-            continue
-        model, r = solve_truck(ctx, spec, settings, deadline - time.perf_counter(), hints)
-        n_solves += 1
-        if r.status == "infeasible":
-            return done("infeasible", diagnose(ctx, spec, settings, deadline - time.perf_counter()))
-        if r.status == "time_limit":
-            return done("time_limit", f"no plan for truck {inst.trucks[spec.index].id} within the time limit")
-        sols[spec.index] = model.extract()[0]
-        comp_res[spec.index] = r
-    dbs = [r.bound for r in comp_res.values()]
-    decoupled_bound = sum(dbs) if all(b is not None for b in dbs) else None  # valid for the fleet
-    ports = PortCoupling(ctx, settings, by_index, sols, comp_res, mode, deadline)
-    if settings.port_capacity and len(specs) > 1:
+        elif inc is not None and inc.proven(settings.mip_gap):  # the incumbent meets its bound
+            sols[spec.index] = inc.sol
+            comp_res[spec.index] = SolveResult("optimal", inc.finish, inc.lower, 0.0, "incumbent")
+        else:
+            todo.append(spec)
+    # trucks without a plan first, then those with most to gain
+    todo.sort(key=lambda s: (s.index in incs, -_room(incs.get(s.index))))
+    weights = [1.0 if s.index in incs else NO_INCUMBENT_WEIGHT for s in todo]
+    # the trucks alone, then the ports with what is left ("decoupled first, ports as time allows")
+    alone = work.share(DECOUPLED_SHARE) if settings.port_capacity and len(specs) > 1 else work
+    for k, spec in enumerate(todo):
+        inc = incs.get(spec.index)
+        r = None
+        if alone.left() >= MIN_SOLVE_S:
+            seconds = alone.left() * weights[k] / sum(weights[k:])
+            model, r = solve_truck(ctx, spec, settings, seconds, hints)
+            n_solves += 1
+        if r is not None and r.has_solution and (inc is None or r.objective <= inc.finish + 1e-9):
+            sols[spec.index] = model.extract()[0]
+            lower = max(b for b in (r.bound, inc and inc.lower) if b is not None) if (
+                r.bound is not None or (inc and inc.lower is not None)) else None
+            comp_res[spec.index] = r.with_(bound=lower) if lower is None or lower <= r.objective + 1e-9 else r
+        elif inc is not None:
+            bounds = [b for b in (r.bound if r is not None else None, inc.lower) if b is not None]
+            bound = min(inc.finish, max(bounds)) if bounds else None
+            res = SolveResult("feasible", inc.finish, bound, 0.0, "incumbent")
+            sols[spec.index] = inc.sol
+            comp_res[spec.index] = res.with_(status="optimal") if res.proven(settings.mip_gap) else res
+        elif r is not None and r.status == "infeasible":
+            unplanned[spec.index] = diagnose(ctx, spec, settings, min(seconds, alone.left()))
+        else:
+            unplanned[spec.index] = f"truck {inst.trucks[spec.index].id}: no plan found within the time limit"
+    planned = [s for s in specs if s.index in sols]
+    if not planned:
+        proofs = all("within the time limit" not in w for w in unplanned.values())
+        return done("infeasible" if proofs else "time_limit", _left_out_reason(inst, unplanned))
+    by_index = {s.index: s for s in planned}
+    dbs = [comp_res[s.index].bound for s in planned]
+    decoupled_bound = sum(dbs) if all(b is not None for b in dbs) else None  # valid for the planned trucks
+    ports = PortCoupling(ctx, settings, by_index, sols, comp_res, mode, work.end)
+    if settings.port_capacity and len(planned) > 1:
         why = ports.run()
         if why:
             return done("infeasible", why)
-    reason = ports.reason
+    reason = "; ".join(x for x in (ports.reason, _left_out_reason(inst, unplanned)) if x)
     # ---- totals: the plan's objective, the better of the two valid bounds, the status earned
-    obj = sum(sols[s.index].finish for s in specs)
+    obj = sum(sols[s.index].finish for s in planned)
     bounds = [r.bound for r in comp_res.values()]
     bound = sum(bounds) if all(b is not None for b in bounds) else None
     if bound is not None or decoupled_bound is not None:
@@ -86,26 +143,94 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
     gap_ok = bound is not None and obj - bound <= settings.mip_gap * max(1e-9, abs(obj)) + 1e-9
     status = "optimal" if (exact_all or gap_ok) and not reason else "feasible"
     # ---- plan: actions, made strictly safe, replayed nominally
-    specs = [by_index[s.index] for s in specs]
+    planned = [by_index[s.index] for s in planned]
     acts_by: dict[int, list] = {}
-    for spec in specs:
+    dropped = False
+    for spec in planned:
         if spec.empty:
             acts_by[spec.index] = []
             continue
         acts = plan_actions(ctx, spec, sols[spec.index])
         why = make_safe(ctx, spec, acts, settings.discrete)
         if why:
-            return done("infeasible", f"truck {inst.trucks[spec.index].id}: {why}")
+            unplanned[spec.index] = f"truck {inst.trucks[spec.index].id}: {why}"
+            dropped = True
+            continue
         while drop_idle_visit(ctx, spec, acts):
             pass
         acts_by[spec.index] = acts
-    steps = fleet_replay(ctx, specs, acts_by)
-    routes = [TruckRoute(inst.trucks[s.index].id, tuple(steps[s.index])) for s in specs]
+    if unplanned:
+        planned = [s for s in planned if s.index in acts_by]
+        if not planned:
+            return done("infeasible", _left_out_reason(inst, unplanned))
+        obj = sum(sols[s.index].finish for s in planned)
+        if dropped:
+            bound = None  # the bound above counted trucks that are now left out
+        status = "partial"
+        reason = "; ".join(x for x in (ports.reason, _left_out_reason(inst, unplanned)) if x)
+    steps = fleet_replay(ctx, planned, acts_by)
+    routes = [TruckRoute(inst.trucks[s.index].id, tuple(steps[s.index])) for s in planned]
+    if settings.port_capacity and station_conflicts(ctx, {s.index: sols[s.index] for s in planned}):
+        # the model's times leave out the queues the replay predicts: the objective must not
+        obj = max(obj, sum(max(r.finish_h, s.t0) for r, s in zip(routes, planned)))
     pwl_err = max((ctx.pwl(g, t.battery_kwh, t.min_energy_kwh).error_kwh
                    for t in inst.trucks for g in range(len(ctx.group_curves))), default=0.0)
+    n_inc = sum(1 for s in planned if getattr(comp_res.get(s.index), "termination", "") == "incumbent")
     info = (("solves", n_solves + ports.n_solves), ("port_rounds", ports.rounds), ("port_pairs", ports.n_pairs),
-            ("port_repairs", ports.n_repairs), ("port_improved", ports.n_improved), ("pwl_error_kwh", pwl_err))
+            ("port_repairs", ports.n_repairs), ("port_improved", ports.n_improved), ("pwl_error_kwh", pwl_err),
+            ("incumbent_routes", n_inc), ("unplanned", len(unplanned)))
     return done(status, reason, obj, bound, routes, info)
+
+
+def _room(inc: Incumbent | None) -> float:
+    """How much a truck's incumbent may improve (inf when its bound is unknown)."""
+    if inc is None or inc.lower is None:
+        return float("inf")
+    return inc.finish - inc.lower
+
+
+def _incumbents(ctx: Ctx, specs: list[TruckSpec], mode: str | None, settings: Settings, work: Deadline,
+                hints: dict[int, list]) -> dict[int, Incumbent]:
+    """Every truck's incumbent within INCUMBENT_SHARE of the time (orders improved only while it lasts);
+    none with discrete charge durations."""
+    out: dict[int, Incumbent] = {}
+    if settings.discrete:  # the DP charges continuous amounts, not the action set's durations
+        return out
+    share = work.share(INCUMBENT_SHARE)
+    builder = Incumbents(ctx, mode, settings.seed)
+    todo = [s for s in specs if not s.empty]
+    for k, spec in enumerate(todo):
+        if work.passed():
+            break
+        hint = _hint_order(spec, hints.get(spec.index))
+        inc = builder.of(spec, share.share(1.0 / (len(todo) - k)), hint)
+        if inc is not None:
+            out[spec.index] = inc
+    return out
+
+
+def _hint_order(spec: TruckSpec, arcs: list | None) -> list[int] | None:
+    """The delivery order (nodes) of MIP-start arcs, or None."""
+    if not arcs:
+        return None
+    nxt = dict(arcs)
+    p, order, seen = 0, [], set()
+    while p in nxt and p not in seen:
+        seen.add(p)
+        p = nxt[p]
+        if spec.stops[p].kind == "delivery":
+            order.append(spec.stops[p].node)
+    return order if len(order) == n_deliveries(spec) else None
+
+
+def _left_out_reason(inst: Any, unplanned: dict[int, str]) -> str:
+    """One sentence naming the trucks left out of the plan and why (the first few)."""
+    if not unplanned:
+        return ""
+    items = sorted(unplanned.items())
+    more = f" (and {len(items) - 5} more)" if len(items) > 5 else ""
+    return (f"{len(items)} of {len(inst.trucks)} truck(s) not planned: "
+            + "; ".join(why for _, why in items[:5]) + more)
 
 
 def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, mip_gap: float = 1e-4,

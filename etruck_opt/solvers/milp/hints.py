@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from ..heuristics import ortools_orders
+from .budget import HINT_MIN_S
 from .context import Ctx
 from .types import TruckSpec
 
@@ -9,8 +10,10 @@ from .types import TruckSpec
 def order_hints(ctx: Ctx, specs: list[TruckSpec], seconds: float) -> dict[int, list[tuple[int, int]]]:
     """Visiting orders from the OR-Tools order search as MIP-start arcs per truck (truck index →
     [(p, q), …]); empty when the search fails or its orders do not fit the specs."""
+    if seconds < HINT_MIN_S:
+        return {}
     try:
-        found = ortools_orders(ctx.inst, time_limit=max(0.5, seconds))
+        found = ortools_orders(ctx.inst, time_limit=seconds)
     except Exception:  # noqa: BLE001 - a failing heuristic only loses the hint
         return {}
     if not found.ok:

@@ -11,7 +11,7 @@ from dataclasses import replace
 from ..core.deadline import Deadline
 from ..core.result import SolveResult
 from .arc_model import Model
-from .budget import ARC_FIRST, PORTFOLIO_FIRST, SEG_FIRST
+from .budget import ARC_FIRST, MIN_SOLVE_S, PORTFOLIO_FIRST, SEG_FIRST
 from .charge_classes import solve_segments
 from .context import Ctx
 from .segments import eligible
@@ -49,11 +49,11 @@ def solve_truck(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float,
         return segments(time_left, hints)
     first, second = (segments, arc) if k_min > 0 else (arc, segments)
     m1, r1 = first(time_left * (SEG_FIRST if k_min > 0 else ARC_FIRST), hints)
-    if r1.status in ("optimal", "infeasible") or budget.passed(0.5):
+    if r1.status in ("optimal", "infeasible") or budget.passed(MIN_SOLVE_S):
         return m1, r1
     if r1.objective is not None:
         hints = {spec.index: m1.extract()[0].arcs()}
-    m2, r2 = second(max(0.5, budget.left()), hints)
+    m2, r2 = second(max(0.05, budget.left()), hints)
     bounds = [b for b in (r1.bound, r2.bound) if b is not None]
     pick_m, pick = (m2, r2) if _better(r1, r2) else (m1, r1)
     if pick.objective is not None and bounds:
@@ -97,9 +97,13 @@ def diagnose(ctx: Ctx, spec: TruckSpec, settings: Settings, time_left: float) ->
     truck = ctx.inst.trucks[spec.index]
     if spec.max_finish is not None:
         m = Model(ctx, [spec], [], settings, relax_duration=True)
-        r = m.solve(max(1.0, time_left))
-        if r.has_solution:
+        r = m.solve(time_left) if time_left >= MIN_SOLVE_S else None
+        if r is not None and r.has_solution:
             return (f"truck {truck.id}: max_duration_h = {spec.max_finish:g} cannot be met "
                     f"(the conservative plan needs {r.objective:.4g} h)")
+        if r is None or not r.status == "infeasible":  # not told apart in the time left
+            return (f"truck {truck.id}: no plan meets max_duration_h = {spec.max_finish:g} and keeps the battery "
+                    f"above min_energy_kwh = {spec.bmin:g} under α = {ctx.alpha:g} with at most {settings.K} "
+                    f"charger stop(s) per leg")
     return (f"truck {truck.id}: no plan keeps the battery above min_energy_kwh = {spec.bmin:g} under α = "
             f"{ctx.alpha:g} with at most {settings.K} charger stop(s) per leg within {spec.horizon:g} h")

@@ -17,7 +17,7 @@ import time
 from dataclasses import replace
 
 from .arc_model import Model
-from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, REPLAN_EXTRA_S, REPLAN_SHARE
+from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, MIN_SOLVE_S, REPLAN_EXTRA_S, REPLAN_SHARE
 from .context import Ctx
 from .specs import flexible_spec, sequential_spec
 from .types import PORT_SEP, Settings, TruckSolution, TruckSpec
@@ -96,7 +96,7 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
     fixed: dict[int, TruckSolution] = {t: s for t, s in sols.items() if not s.visits}
     n = 0
     for _, t in order:
-        if time.perf_counter() >= deadline:
+        if deadline - time.perf_counter() < MIN_SOLVE_S:
             fixed[t] = sols[t]
             continue
         spec = widen(ctx, by_index[t], None) or by_index[t]
@@ -106,7 +106,7 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
             for wait_ok in (False, True):
                 model = Model(ctx, [with_blocked(spec, blocked, wait_ok)], [], settings)
                 seconds = min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)
-                r = model.solve(max(0.5, seconds))
+                r = model.solve(max(0.05, seconds))
                 if r.has_solution:
                     sols[t] = model.extract()[0]
                     repaired.add(t)
@@ -131,7 +131,7 @@ def improve_repaired(ctx: Ctx, by_index: dict, sols: dict, comp_res: dict, repai
     n = 0
     for t in sorted(repaired, key=lambda t_: -excess(t_)):
         left = deadline - time.perf_counter()
-        if left <= 0.5:
+        if left < MIN_SOLVE_S:
             break
         if excess(t) <= 1e-6:
             continue
@@ -282,7 +282,11 @@ class PortCoupling:
             mem = [self.by_index[t] for t in self.members_of(comp)]
             model = Model(ctx, mem, sorted(self.pairs_of.get(comp, ())), settings)
             cap_s = max(EXACT_MIN_S, EXACT_SHARE * settings.time_limit)  # an exact component may not eat the budget
-            r = model.solve(max(min(self.deadline - time.perf_counter(), cap_s), 0.5))
+            seconds = min(self.deadline - time.perf_counter(), cap_s)
+            if seconds < MIN_SOLVE_S:
+                self.repaired.update(x.index for x in mem)  # no time: these trucks keep their routes
+                continue
+            r = model.solve(seconds)
             self.n_solves += 1
             if r.status == "infeasible":
                 ids = ", ".join(ctx.inst.trucks[x.index].id for x in mem)
@@ -323,7 +327,10 @@ class PortCoupling:
             for wait_ok in (False, True):
                 spec_r = with_blocked(self.by_index[t], blocked_intervals(self.ctx, self.sols, t), wait_ok)
                 model = Model(self.ctx, [spec_r], [], self.settings)
-                r = model.solve(max(self.deadline - time.perf_counter(), 0.5))
+                seconds = self.deadline - time.perf_counter()
+                if seconds < MIN_SOLVE_S:
+                    return False
+                r = model.solve(seconds)
                 self.n_solves += 1
                 if r.has_solution:
                     self.sols[t] = model.extract()[0]

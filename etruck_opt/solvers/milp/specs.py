@@ -169,10 +169,11 @@ def n_deliveries(spec: TruckSpec) -> int:
     return sum(1 for s in spec.stops if s.kind == "delivery")
 
 
-def tour_k_min(spec: TruckSpec) -> int:
-    """The minimum-energy-tour bound on the truck's charger stops (`cuts.min_charges_tour`), cached."""
+def tour_k_min(spec: TruckSpec, time_cap: float = 2.0) -> int:
+    """The minimum-energy-tour bound on the truck's charger stops (`cuts.min_charges_tour`, at most
+    `time_cap` seconds the first time), cached."""
     if spec.k_min_tour is None:
-        spec.k_min_tour = min_charges_tour(spec)
+        spec.k_min_tour = min_charges_tour(spec, time_cap)
     return spec.k_min_tour
 
 
