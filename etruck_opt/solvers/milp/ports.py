@@ -235,6 +235,8 @@ class PortCoupling:
         """Contended trucks may also use dominated stations."""
         for _, trucks in conflicts:
             for t_ in trucks:
+                if time.perf_counter() >= self.deadline:
+                    return
                 if t_ not in self.widened:
                     self.widened.add(t_)
                     sp2 = widen(self.ctx, self.by_index[t_], self.mode)
