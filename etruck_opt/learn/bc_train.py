@@ -1,0 +1,174 @@
+"""A GraphPPO checkpoint trained by behaviour cloning of the MILP (`imitation`), with its card and curve.
+
+Recipe (`BCRecipe`): plan `train_scenarios` training scenarios (seeds TRAIN_SEED_BASE + k, disjoint
+from validation and the card's test seeds) with the port-aware MILP, record the expert inside the
+action set (`ActionSetFollower`), plus `noisy_passes` more passes over the same plans with charge
+noise; fit the GraphPPO network by cross-entropy; after every epoch run the greedy network on the
+validation seeds (VALID_SEED_BASE + k) and keep the epoch with the highest success, then the
+shortest total time. The checkpoint is a `graphppo` one (the same network and observation), so
+`graphppo:PATH` runs it; it holds no PPO optimiser state, so `etruck train --resume` refuses it.
+`finetune_ppo` continues such weights with PPO (a regular GraphPPO trainer checkpoint).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import torch
+
+from ..scenarios import ScenarioSource, Setting
+from ..sim.metrics import card_summary
+from .checkpoint import save_checkpoint
+from .config import PPOConfig
+from .graph_net import NetConfig
+from .graph_obs import GRAPH_LAYOUT
+from .graphppo import TRAIN_SEED_BASE, VALID_SEED_BASE, GraphPPOTrainer, evaluate_model
+from .imitation import BCConfig, Demonstrations, behaviour_clone, collect_demonstrations, new_model
+
+
+@dataclass(frozen=True)
+class BCRecipe:
+    """What a behaviour-cloned checkpoint is made of."""
+
+    setting: str = "10T3S"
+    network: str = "synthetic"
+    train_scenarios: int = 300
+    noisy_passes: int = 0
+    charge_noise: float = 0.2
+    planner_time_limit_s: float = 30.0
+    holdout: float = 0.1
+    val_scenarios: int = 20
+    seed: int = 0
+    bc: BCConfig = field(default_factory=BCConfig)
+    net: NetConfig = field(default_factory=NetConfig)
+
+
+@dataclass
+class BCResult:
+    """The trained model's weights and its training record."""
+
+    state: dict
+    best_epoch: int
+    rows: list[dict]
+    decisions: int
+    samples: int
+    wall_s: float
+
+
+def _better(m: dict, best: dict | None) -> bool:
+    if best is None:
+        return True
+    return (m["success_pct"], -m["total_time_h"]) > (best["success_pct"], -best["total_time_h"])
+
+
+def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
+             log: Callable[[str], None] | None = None) -> tuple[BCResult, ScenarioSource]:
+    """Collect (unless `demos` is given), clone, validate per epoch; the best epoch's weights."""
+    t0 = time.perf_counter()
+    torch.manual_seed(recipe.seed)
+    source = ScenarioSource(recipe.network, [Setting.parse(recipe.setting)])
+
+    def make(s: int):
+        return source.make(s)
+
+    if demos is None:
+        seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
+        planner = {"time_limit": recipe.planner_time_limit_s}
+        plans: dict = {}
+        demos = collect_demonstrations(make, seeds, planner, plans=plans)
+        for _ in range(recipe.noisy_passes):
+            demos.extend(collect_demonstrations(make, seeds, planner, plans=plans, charge_noise=recipe.charge_noise))
+    train, val = demos.split(recipe.holdout, seed=recipe.seed)
+    model = new_model(recipe.seed, recipe.net)
+    opt = torch.optim.Adam(model.parameters(), lr=recipe.bc.lr, weight_decay=recipe.bc.weight_decay)
+    val_seeds = [VALID_SEED_BASE + k for k in range(recipe.val_scenarios)]
+    rows: list[dict] = []
+    best, best_state, best_epoch = None, None, 0
+    one = BCConfig(**{**asdict(recipe.bc), "epochs": 1})
+    for ep in range(recipe.bc.epochs):
+        one = BCConfig(**{**asdict(one), "seed": recipe.bc.seed + ep})
+        hist = behaviour_clone(model, train, one, val=val, opt=opt)
+        m = card_summary(evaluate_model(model, make, val_seeds))
+        row = {"epoch": ep + 1, "wall_s": round(time.perf_counter() - t0, 1), "train_loss": hist.train_loss[-1],
+               "val_loss": hist.val_loss[-1] if hist.val_loss else math.nan,
+               "val_agreement": hist.val_agreement[-1] if hist.val_agreement else math.nan,
+               "val_success_pct": m["success_pct"], "val_total_time_h": m["total_time_h"],
+               "val_charging_time_h": m["charging_time_h"]}
+        rows.append(row)
+        if log is not None:
+            log(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()))
+        if _better(m, best):
+            best, best_epoch = m, ep + 1
+            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+    return BCResult(best_state, best_epoch, rows, demos.stats.decisions, len(demos),
+                    time.perf_counter() - t0), source
+
+
+def save_bc_checkpoint(path: str | os.PathLike, recipe: BCRecipe, result: BCResult, source: ScenarioSource,
+                       test_scenarios: int = 100, extra_wall_s: float = 0.0) -> dict:
+    """Write the checkpoint, its card (GraphPPO card fields, the recipe, the held-out figures of
+    `evaluate_held_out` on seeds 0..test_scenarios−1) and the per-epoch curve (CSV); the card."""
+    from .held_out import evaluate_held_out
+
+    path = Path(path)
+    model = new_model(recipe.seed, recipe.net)
+    model.load_state_dict(result.state)
+    payload = {"method": "graphppo", "layout": dict(GRAPH_LAYOUT), "net": recipe.net.to_dict(),
+               "model": result.state, "best_model": result.state,
+               "bc": {"recipe": _recipe_dict(recipe), "best_epoch": result.best_epoch}}
+    s = source.settings[0]
+    card = {
+        "method": "graphppo", "file": path.name, "setting": s.name, "settings": [s.name], "mode": [s.mode],
+        "trucks": [s.trucks], "stops": [s.stops], "general": False, "network": source.network_name,
+        "steps": result.decisions, "episodes": None, "updates": None, "seed": recipe.seed,
+        "wall_time_s": round(result.wall_s + extra_wall_s, 1), "best_validation_step": None,
+        "layout": GRAPH_LAYOUT["version"], "net": recipe.net.to_dict(),
+        "training": "behaviour cloning of the port-aware MILP followed inside the action set "
+                    "(etruck_opt.learn.imitation, etruck_opt.learn.bc_train)",
+        "recipe": {**_recipe_dict(recipe), "samples": result.samples, "best_epoch": result.best_epoch},
+        "torch": torch.__version__,
+    }
+    if test_scenarios:
+        model.eval()
+        card["evaluation"] = evaluate_held_out("graphppo", model, source, test_scenarios).to_dict()
+    save_checkpoint(path, payload, card)
+    with open(path.with_suffix(".csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(result.rows[0]))
+        w.writeheader()
+        w.writerows(result.rows)
+    return card
+
+
+FINETUNE = PPOConfig(n_envs=32, n_steps=64, lr=1e-4, ent_coef=0.001, eval_every=10_000, eval_scenarios=20)
+
+
+def finetune_ppo(state: dict, source: ScenarioSource, out: str | os.PathLike, warmup_steps: int, total_steps: int,
+                 cfg: PPOConfig = FINETUNE, seed: int = 1) -> GraphPPOTrainer:
+    """PPO on the paper's reward from behaviour-cloned weights `state`: the critic alone learns for
+    `warmup_steps` (the actor frozen, so that an untrained critic's advantages cannot undo the
+    cloning), then everything up to `total_steps`. The BC weights are the first "best" (validated
+    before any update); the trainer's checkpoint at `out` keeps the best validated weights."""
+    tr = GraphPPOTrainer(source, seed=seed, cfg=cfg, out=out, quiet=True)
+    tr.model.load_state_dict(state)
+    tr.state.best_score = tr.validate()["score"]
+    tr.best_model = {k: v.clone() for k, v in tr.model.state_dict().items()}
+    for name, p in tr.model.named_parameters():
+        p.requires_grad_(name.startswith("critic"))
+    tr.train(warmup_steps)
+    for p in tr.model.parameters():
+        p.requires_grad_(True)
+    tr.train(total_steps)
+    tr.use_best()
+    return tr
+
+
+def _recipe_dict(recipe: BCRecipe) -> dict:
+    d = asdict(recipe)
+    d["bc"] = asdict(recipe.bc)
+    d["net"] = recipe.net.to_dict()
+    return d
