@@ -39,7 +39,7 @@ from .heuristics.routes import dp_truck_routes, routed_instance
 from .heuristics.search import Search
 
 
-def _options(kw: dict) -> dict:
+def check_options(kw: dict) -> dict:
     """The planner options `kw`, checked (unknown names and bad values raise SolverError)."""
     known = {"mode", "time_limit", "mip_gap", "threads", "seed", "verbose", "port_capacity", "discrete",
              "max_chargers_per_leg", "n_starts", "ortools_share", "duration_tol_h"}
@@ -58,7 +58,7 @@ def _options(kw: dict) -> dict:
     return kw
 
 
-def _plan(method: str, inst: Instance, status: str, routes: list[TruckRoute], t0: float, reason: str = "",
+def make_plan(method: str, inst: Instance, status: str, routes: list[TruckRoute], t0: float, reason: str = "",
           info: dict | None = None, bound: float | None = None, unplanned: tuple = ()) -> Plan:
     """A `Plan` of `method` from its routes; objective = the routes' predicted total hours (none for
     a plan that is not feasible: its routes say what was tried, not what was achieved)."""
@@ -108,30 +108,25 @@ def exact_charging(inst: Instance, prob: Problem, routes: list[list[int]], time_
         dp_total = INF
     if milp_ok and milp.predicted_totals()["total_time_h"] <= dp_total + 1e-9:
         info["charging"] = "milp"
-        return _plan(method, inst, "feasible", list(milp.routes), t0, milp.reason, info)
+        return make_plan(method, inst, "feasible", list(milp.routes), t0, milp.reason, info)
     if dp_total < INF:
         info["charging"] = "dp"
         reason = "" if not milp_ok else "the sequential MILP's plan was worse (time limit)"
         if milp is not None and not milp_ok:
             reason = f"sequential MILP: {milp.status} ({milp.reason}); charged by the label DP"
-        return _plan(method, inst, "feasible", dp_routes, t0, reason, info)
+        return make_plan(method, inst, "feasible", dp_routes, t0, reason, info)
     if milp_ok:
         info["charging"] = "milp"
-        return _plan(method, inst, "feasible", list(milp.routes), t0, milp.reason, info)
+        return make_plan(method, inst, "feasible", list(milp.routes), t0, milp.reason, info)
     if milp is not None and milp.status == "partial":  # the trucks it could plan, the others with their reasons
         info["charging"] = "milp"
-        return _plan(method, inst, "partial", list(milp.routes), t0, milp.reason, info, unplanned=milp.unplanned)
+        return make_plan(method, inst, "partial", list(milp.routes), t0, milp.reason, info, unplanned=milp.unplanned)
     why = milp.reason if milp is not None else "no feasible charging plan"
     if dp_routes is not None:
         dp_why = "the label DP's charging plan needs more ports than a station has"
     # a MILP that ran out of time proved nothing: the routes may well be chargeable
     status = "time_limit" if milp is not None and milp.status == "time_limit" else "infeasible"
-    return _plan(method, inst, status, [], t0, f"{dp_why or 'the routes'}; sequential MILP: {why}", info)
-
-
-# public names of the option check and the plan builder, for planners in other modules (`solvers.hgs`)
-check_options = _options
-make_plan = _plan
+    return make_plan(method, inst, status, [], t0, f"{dp_why or 'the routes'}; sequential MILP: {why}", info)
 
 
 # ---------------------------------------------------------------------------------- nn2opt
@@ -187,7 +182,7 @@ def _simulate_tours(inst: Instance) -> tuple[list[TruckRoute], str]:
 
 def plan_nn2opt(inst: Instance, **kw: Any) -> Plan:
     """The paper's 1T20S heuristic, as a plan (pool deliveries are first split by `construct`)."""
-    kw = _options(kw)
+    kw = check_options(kw)
     t0 = time.perf_counter()
     mode = kw.get("mode")
     work = inst
@@ -195,9 +190,9 @@ def plan_nn2opt(inst: Instance, **kw: Any) -> Plan:
         prob = Problem(inst, mode, K=kw.get("max_chargers_per_leg", 2))
         routes, _, bad = construct_routes(prob, kw.get("n_starts", 8))
         if bad:
-            return _plan("nn2opt", inst, "infeasible", [], t0, prob.unservable_reason(bad))
+            return make_plan("nn2opt", inst, "infeasible", [], t0, prob.unservable_reason(bad))
         if routes is None:
-            return _plan("nn2opt", inst, "infeasible", [], t0, "the construction found no routes for the pool")
+            return make_plan("nn2opt", inst, "infeasible", [], t0, "the construction found no routes for the pool")
         work = routed_instance(inst, prob, routes)
         # the pool's routes are tours to order (flexible), the trucks keep their own order
         pool_ids = {prob.units[k].veh.label for k in prob.pool_units}
@@ -211,7 +206,7 @@ def plan_nn2opt(inst: Instance, **kw: Any) -> Plan:
     routes, fails = _simulate_tours(work)
     status = "infeasible" if fails else "feasible"
     reason = f"the run-time rule does not complete the tour: {fails}" if fails else ""
-    return _plan("nn2opt", inst, status, routes, t0, reason, {"rule": "paper 1T20S run-time rule"})
+    return make_plan("nn2opt", inst, status, routes, t0, reason, {"rule": "paper 1T20S run-time rule"})
 
 
 # ---------------------------------------------------------------------------------- nn2opt+
@@ -231,15 +226,15 @@ class _Constructed:
 def _constructed(method: str, inst: Instance, kw: dict, share: float, none_reason: str) -> "_Constructed | Plan":
     """The start of the pool planners: options, the problem, and a construction within `share` of
     the time limit; a Plan instead when some delivery cannot be served or nothing was found."""
-    kw = _options(kw)
+    kw = check_options(kw)
     t0 = time.perf_counter()
     tl = float(kw.get("time_limit", 60.0))
     prob = Problem(inst, kw.get("mode"), K=kw.get("max_chargers_per_leg", 2))
     routes, cost, bad = construct_routes(prob, kw.get("n_starts", 8), deadline=t0 + share * tl)
     if bad:
-        return _plan(method, inst, "infeasible", [], t0, prob.unservable_reason(bad))
+        return make_plan(method, inst, "infeasible", [], t0, prob.unservable_reason(bad))
     if routes is None:
-        return _plan(method, inst, "infeasible", [], t0, none_reason)
+        return make_plan(method, inst, "infeasible", [], t0, none_reason)
     return _Constructed(kw, t0, tl, prob, routes, cost)
 
 
@@ -267,14 +262,14 @@ def plan_nn2opt_plus(inst: Instance, **kw: Any) -> Plan:
 def plan_ortools(inst: Instance, **kw: Any) -> Plan:
     """OR-Tools (charge copies) from the construction, then local search / ruin-and-recreate on the
     exact route cost (the order layer, `ortools_orders`), then exact charging (sequential MILP)."""
-    kw = _options(kw)
+    kw = check_options(kw)
     found = ortools_orders(inst, time_limit=float(kw.get("time_limit", 60.0)), seed=int(kw.get("seed", 0)),
                            mode=kw.get("mode"), max_chargers_per_leg=kw.get("max_chargers_per_leg", 2),
                            n_starts=kw.get("n_starts", 8), ortools_share=float(kw.get("ortools_share", 0.3)),
                            duration_tol_h=kw.get("duration_tol_h"), verbose=bool(kw.get("verbose")))
     t0, info = found.t0, found.info
     if found.routes is None:
-        return _plan("ortools", inst, found.status, [], t0, found.reason, info)
+        return make_plan("ortools", inst, found.status, [], t0, found.reason, info)
     left = float(kw.get("time_limit", 60.0)) - (time.perf_counter() - t0)
     return exact_charging(inst, found.prob, found.routes, left, kw, "ortools", t0, info)
 

@@ -3,7 +3,7 @@
 The registry maps each method name to a ``"module:function"`` string, as Gymnasium's env
 registry does, so that looking a name up never imports a solver; the function is imported when
 the method is first used. `register_method` adds a plug-in (a callable or such a string).
-`solve_instance` refuses an instance a method cannot plan (a delivery pool for `milp`), stamps
+`solve_instance` refuses an instance a method cannot plan (a pool, for a plug-in with pools=False), stamps
 the plan with the instance's fingerprint and never lets a plan that leaves deliveries unserved
 claim `optimal` or `feasible`.
 """
@@ -21,9 +21,10 @@ METHODS: dict[str, str | Callable[..., Any]] = {
     "nn2opt+": "etruck_opt.solvers.planners:plan_nn2opt_plus",
     "ortools": "etruck_opt.solvers.planners:plan_ortools",
     "construct": "etruck_opt.solvers.planners:plan_construct",
+    "hgs": "etruck_opt.solvers.hgs:plan_hgs",
 }
 # methods that plan only deliveries assigned to trucks (no `deliveries_pool`)
-NO_POOL: set[str] = {"milp"}
+NO_POOL: set[str] = set()
 
 
 def register_method(name: str, fn: str | Callable[..., Any], pools: bool = True) -> None:
@@ -98,6 +99,13 @@ def solve_instance(inst: Any, method: str = "milp", *, mode: str | None = None, 
         from .fixed_route import polish_charging
 
         plan = polish_charging(inst, plan)
+    if plan.status == "partial":  # only the deliveries of the trucks it leaves out may be unserved
+        out = {t for t, _ in plan.unplanned}
+        theirs = {d for t in inst.trucks if t.id in out for d in t.deliveries}
+        stray = [d for d in unserved(inst, plan) if d not in theirs]
+        if stray:
+            why = f"the plan leaves {len(stray)} deliveries of planned trucks unserved ({', '.join(stray[:5])})"
+            plan = dataclasses.replace(plan, status="infeasible", reason="; ".join(x for x in (why, plan.reason) if x))
     if plan.status in ("optimal", "feasible"):
         left = unserved(inst, plan)
         if left:  # a plan that does not serve every delivery has not earned its status

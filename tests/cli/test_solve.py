@@ -9,7 +9,6 @@ from etruck_opt.cli import main
 from etruck_opt.instance import save_instance
 from etruck_opt.plan import Plan, Step, TruckRoute
 from etruck_opt.solvers import METHODS
-from tests.cli.commands import etruck
 from tests.helpers import build, charger, instance_dict, line_network, pool_of, truck, write_json
 
 
@@ -72,17 +71,23 @@ def test_exit_3_when_no_feasible_plan(tmp_path, capsys):
     assert (out["status"], out["objective"], out["routes"]) == ("infeasible", None, [])
 
 
-def test_milp_refuses_a_delivery_pool_and_names_the_methods_that_plan_one(tmp_path, capsys):
+def test_milp_plans_a_delivery_pool_and_a_method_that_cannot_is_refused_in_one_line(tmp_path, capsys, monkeypatch):
+    from etruck_opt.solvers import registry
+
     inst = pool_of(build(instance_dict()))
     path = tmp_path / "pool.json"
     save_instance(inst, path)
-    r = etruck("solve", str(path), "--method", "milp")
-    assert r.returncode == 2 and r.stdout == ""
-    line = one_line(r.stderr)
-    assert line.startswith(f"{path}: deliveries_pool: ")
-    assert "construct, nn2opt, nn2opt+, ortools" in line
-    assert main(["solve", str(path), "--method", "construct", "--time-limit", "2", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["status"] == "feasible"
+    assert main(["solve", str(path), "--method", "milp", "--time-limit", "4", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] in ("optimal", "feasible")
+    # a plug-in registered with pools=False: exit 2, one line naming the methods that plan a pool
+    monkeypatch.setattr(registry, "METHODS", dict(registry.METHODS))
+    monkeypatch.setattr(registry, "NO_POOL", set(registry.NO_POOL))
+    registry.register_method("assigned-only", lambda inst, **kw: None, pools=False)
+    assert main(["solve", str(path), "--method", "assigned-only"]) == 2
+    captured = capsys.readouterr()
+    line = one_line(captured.err)
+    assert captured.out == "" and line.startswith(f"{path}: deliveries_pool: ")
+    assert "construct" in line and "milp" in line and "ortools" in line and "assigned-only" not in line.split(":")[-1]
 
 
 def test_json_never_holds_nan(tmp_path, capsys, monkeypatch):
@@ -116,5 +121,5 @@ def test_a_plan_that_leaves_deliveries_unserved_is_not_feasible(tmp_path, capsys
 def test_help_lists_the_methods_and_defaults(capsys):
     assert main(["solve", "--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
-    assert "{construct,milp,nn2opt,nn2opt+,ortools}" in out and "the planner (default: milp)" in out
+    assert "{construct,hgs,milp,nn2opt,nn2opt+,ortools}" in out and "the planner (default: milp)" in out
     assert "(default: 60.0)" in out

@@ -165,16 +165,22 @@ def test_nn2opt_late_truck_is_infeasible_without_objective():
     assert plan.objective is None and plan.routes  # the routes say what was tried
 
 
-def test_milp_refuses_a_pool_and_says_who_can():
+def test_milp_plans_a_pool_and_a_method_without_pools_is_refused(monkeypatch):
     from etruck_opt.errors import InstanceError
-    from etruck_opt.solvers.milp import plan_milp
-    from etruck_opt.solvers.registry import pool_methods
+    from etruck_opt.solvers import registry
+    from etruck_opt.solvers.registry import pool_methods, register_method
 
     inst = pool_of(build(instance_dict()))
-    assert pool_methods() == ["construct", "nn2opt", "nn2opt+", "ortools"]
-    for call in (lambda: solve_instance(inst, "milp"), lambda: plan_milp(inst)):
-        with pytest.raises(InstanceError, match="deliveries_pool: 2 deliveries are in the pool.*construct, nn2opt"):
-            call()
+    assert {"construct", "milp", "nn2opt", "nn2opt+", "ortools"} <= set(pool_methods())
+    plan = solve_instance(inst, "milp", time_limit=4.0)
+    assert plan.status in ("optimal", "feasible"), plan.reason
+    assert sorted(s.node for r in plan.routes for s in r.steps if s.kind == "unload") == sorted(inst.deliveries_pool)
+    # a plug-in registered with pools=False is refused before it runs, naming the methods that can
+    monkeypatch.setattr(registry, "METHODS", dict(registry.METHODS))
+    monkeypatch.setattr(registry, "NO_POOL", set(registry.NO_POOL))
+    register_method("assigned-only", lambda inst, **kw: pytest.fail("a refused method ran"), pools=False)
+    with pytest.raises(InstanceError, match="deliveries_pool: 2 deliveries are in the pool.*construct, .*milp, nn2opt"):
+        solve_instance(inst, "assigned-only")
 
 
 def test_plans_carry_the_fingerprint_of_their_instance():

@@ -45,7 +45,7 @@ def charging_reserve_s(prob: Problem, routes: list[list[int]], tl: float) -> flo
     n = sum(1 for u, r in zip(prob.units, routes) if r or not u.pool)
     stops = sum(len(r) + 1 for r in routes)
     s = min(10, len(prob.inst.chargers))
-    return min(0.3 * tl, 0.4 + 0.35 * max(1, n) + 0.01 * stops * s)
+    return min(0.5 * tl, 0.4 + 0.35 * max(1, n) + 0.01 * stops * s)
 
 
 def ortools_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: str | None = None,

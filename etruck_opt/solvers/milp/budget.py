@@ -22,7 +22,7 @@ CHAIN_S = 5.0  # seconds at most for the arc model held to one chain of the set-
 # MIP-start orders (`hints`)
 HINT_SHARE = 0.15  # share of the time limit for the OR-Tools order search
 HINT_MAX_S = 4.0  # and at most this many seconds
-HINT_MIN_S = 0.3  # no order search with less than this
+HINT_MIN_S = 1.0  # no order search with less than this (the incumbent's own order serves short limits)
 
 # fleet port capacity (`ports`)
 EXACT_SHARE = 0.25  # an exact component gets at most this share of the time limit (at least EXACT_MIN_S)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from ...errors import InstanceError, SolverError
+from ...errors import SolverError
 from ...plan import Plan, TruckRoute
 from ..core.deadline import Deadline
 from ..core.result import SolveResult
@@ -27,7 +27,7 @@ from .incumbent import Incumbent, Incumbents
 from .portfolio import diagnose, solve_truck
 from .ports import PortCoupling, station_conflicts
 from .specs import flexible_spec, n_deliveries, sequential_spec, tour_k_min
-from .types import FULL_DFJ, Settings, TruckSolution, TruckSpec
+from .types import FULL_DFJ, INF, Settings, TruckSolution, TruckSpec
 
 
 def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: str = "milp",
@@ -159,8 +159,13 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
         while drop_idle_visit(ctx, spec, acts):
             pass
         acts_by[spec.index] = acts
+    planned = [s for s in planned if s.index in acts_by]
+    steps, late = _replay_in_time(ctx, planned, acts_by)
+    if late:  # queues the port loop had no time to remove push these trucks past their limits
+        unplanned.update(late)
+        dropped = True
+        planned = [s for s in planned if s.index not in late]
     if unplanned:
-        planned = [s for s in planned if s.index in acts_by]
         if not planned:
             return done("infeasible", _left_out_reason(inst, unplanned))
         obj = sum(sols[s.index].finish for s in planned)
@@ -168,7 +173,6 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
             bound = None  # the bound above counted trucks that are now left out
         status = "partial"
         reason = "; ".join(x for x in (ports.reason, _left_out_reason(inst, unplanned)) if x)
-    steps = fleet_replay(ctx, planned, acts_by)
     routes = [TruckRoute(inst.trucks[s.index].id, tuple(steps[s.index])) for s in planned]
     if settings.port_capacity and station_conflicts(ctx, {s.index: sols[s.index] for s in planned}):
         # the model's times leave out the queues the replay predicts: the objective must not
@@ -182,6 +186,27 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
     return done(status, reason, obj, bound, routes, info)
 
 
+def _replay_in_time(ctx: Ctx, planned: list[TruckSpec], acts_by: dict[int, list]) -> tuple[dict, dict[int, str]]:
+    """The nominal replay of the planned trucks, without those whose replayed finish (queues
+    included) passes their max_duration_h or the horizon: (steps per truck, late truck → reason).
+    Leaving a truck out never delays another (FCFS), so the replay is repeated until none is late."""
+    late: dict[int, str] = {}
+    while True:
+        kept = [s for s in planned if s.index not in late]
+        steps = fleet_replay(ctx, kept, acts_by)
+        new = {}
+        for s in kept:
+            finish = steps[s.index][-1].time_h if steps[s.index] else s.t0
+            limit, name = min((s.horizon, "max_time_h"), (s.max_finish if s.max_finish is not None else INF,
+                                                         "max_duration_h"))
+            if finish > limit + 1e-6:
+                new[s.index] = (f"truck {ctx.inst.trucks[s.index].id}: queues at its stations push its finish to "
+                                f"{finish:.4g} h, past {name} = {limit:g} (the port loop ran out of time)")
+        if not new:
+            return steps, late
+        late.update(new)
+
+
 def _room(inc: Incumbent | None) -> float:
     """How much a truck's incumbent may improve (inf when its bound is unknown)."""
     if inc is None or inc.lower is None:
@@ -191,17 +216,15 @@ def _room(inc: Incumbent | None) -> float:
 
 def _incumbents(ctx: Ctx, specs: list[TruckSpec], mode: str | None, settings: Settings, work: Deadline,
                 hints: dict[int, list]) -> dict[int, Incumbent]:
-    """Every truck's incumbent within INCUMBENT_SHARE of the time (orders improved only while it lasts);
-    none with discrete charge durations."""
+    """Every truck's incumbent (flexible orders improved on the exact cost only within INCUMBENT_SHARE
+    of the time); none with discrete charge durations."""
     out: dict[int, Incumbent] = {}
     if settings.discrete:  # the DP charges continuous amounts, not the action set's durations
         return out
     share = work.share(INCUMBENT_SHARE)
     builder = Incumbents(ctx, mode, settings.seed)
     todo = [s for s in specs if not s.empty]
-    for k, spec in enumerate(todo):
-        if work.passed():
-            break
+    for k, spec in enumerate(todo):  # even past the deadline: a plan must come back
         hint = _hint_order(spec, hints.get(spec.index))
         inc = builder.of(spec, share.share(1.0 / (len(todo) - k)), hint)
         if inc is not None:
@@ -238,11 +261,13 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
               discrete: bool = False, max_chargers_per_leg: int = 2, **extra: Any) -> Plan:
     """The routing–charging MILP (Pyomo + HiGHS) of the whole fleet, as a `Plan`; options are checked
     first (a bad one raises SolverError), infeasibility is a status, never an exception. An instance
-    with a delivery pool is refused (InstanceError): the MILP plans the trucks' own deliveries only."""
+    with a delivery pool is planned by set partitioning over routes (`milp.pool.plan_pool_milp`)."""
     if inst.deliveries_pool:
-        raise InstanceError(inst.name, "deliveries_pool", f"{len(inst.deliveries_pool)} deliveries are in the "
-                            "pool, which milp does not plan (it plans deliveries assigned to trucks); methods that "
-                            "plan a pool: construct, nn2opt, nn2opt+, ortools")
+        from .pool import plan_pool_milp
+
+        return plan_pool_milp(inst, mode=mode, time_limit=time_limit, mip_gap=mip_gap, threads=threads, seed=seed,
+                              verbose=verbose, port_capacity=port_capacity, discrete=discrete,
+                              max_chargers_per_leg=max_chargers_per_leg, solve=solve_milp, **extra)
     if max_chargers_per_leg not in (0, 1, 2):
         raise SolverError(f"must be 0, 1 or 2 (got {max_chargers_per_leg})", "max_chargers_per_leg", "milp")
     if mode not in (None, "sequential", "flexible"):
@@ -255,9 +280,7 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
     if extra.get("formulation", "auto") not in ("auto", "agg", "disagg", "segments"):
         raise SolverError(f"must be auto, agg, disagg or segments (got {extra['formulation']!r})",
                           "formulation", "milp")
-    settings = Settings(K=int(max_chargers_per_leg), discrete=bool(discrete), port_capacity=bool(port_capacity),
-                        time_limit=float(time_limit), mip_gap=float(mip_gap), threads=int(threads), seed=int(seed),
-                        verbose=bool(verbose), **extra)
+    t_entry = time.perf_counter()
     try:
         import pyomo.environ  # noqa: F401
         from pyomo.contrib.appsi.solvers import Highs
@@ -265,4 +288,8 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
         raise SolverError(f"needs pyomo and highspy: {exc}", "dependencies", "milp") from None
     if not Highs().available():  # pragma: no cover
         raise SolverError("HiGHS is not available to pyomo (pip install highspy)", "dependencies", "milp")
+    left = max(0.05, float(time_limit) - (time.perf_counter() - t_entry))  # the first import is part of the time
+    settings = Settings(K=int(max_chargers_per_leg), discrete=bool(discrete), port_capacity=bool(port_capacity),
+                        time_limit=left, mip_gap=float(mip_gap), threads=int(threads), seed=int(seed),
+                        verbose=bool(verbose), **extra)
     return solve_milp(inst, settings, mode=mode, method="milp")

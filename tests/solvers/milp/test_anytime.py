@@ -10,8 +10,8 @@ from tests.helpers import build, charger, follow_plan, instance_dict, shipped, t
 
 def _fleet_with_a_hopeless_truck() -> dict:
     """Three trucks on a 5-node line; T1's battery cannot drive one hop even full (no plan exists)."""
-    trucks = [truck("T0", "n0", ["n3", "n4"]), truck("T1", "n0", ["n4"], battery=60.0, min_energy=20.0),
-              truck("T2", "n1", ["n3", "n4"])]
+    trucks = [truck("T0", "n0", ["n3"]), truck("T1", "n0", ["n1"], battery=60.0, min_energy=20.0),
+              truck("T2", "n1", ["n4"])]
     return instance_dict(trucks=trucks, uncertainty={"enabled": False})
 
 
@@ -156,3 +156,24 @@ def test_solve_cli_writes_a_partial_plan_and_exits_3(tmp_path):
     assert s.returncode == 0, s.stderr
     assert "partial: 1 truck(s) have no route and are not run (T1)" in s.stderr
 
+
+
+def test_a_partial_plan_that_drops_a_planned_trucks_delivery_does_not_keep_its_status(monkeypatch):
+    import dataclasses
+
+    from etruck_opt.plan import Step, TruckRoute
+    from etruck_opt.solvers import registry, solve_instance
+
+    inst = build(_fleet_with_a_hopeless_truck())
+    honest = solve_instance(inst, "milp", time_limit=10)
+
+    def cut(route: TruckRoute) -> TruckRoute:  # T2's last delivery is no longer unloaded
+        steps = list(route.steps)
+        k = max(i for i, s in enumerate(steps) if s.kind == "unload")
+        return TruckRoute(route.truck, tuple(steps[:k]) + (Step("drive", steps[k].node, 0.0, 1.0, 1.0),))
+
+    bad = dataclasses.replace(honest, routes=tuple(cut(r) if r.truck == "T2" else r for r in honest.routes))
+    monkeypatch.setitem(registry.METHODS, "fake", lambda i, **kw: bad)
+    plan = solve_instance(inst, "fake")
+    assert plan.status == "infeasible" and "deliveries of planned trucks unserved (n4)" in plan.reason
+    assert solve_instance(inst, "milp", time_limit=10).status == "partial"  # T1's own deliveries may be left
