@@ -100,26 +100,44 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
     alone = work.share(DECOUPLED_SHARE) if settings.port_capacity and len(specs) > 1 else work
     for k, spec in enumerate(todo):
         inc = incs.get(spec.index)
-        r = None
+        r = seconds = None
         if alone.left() >= MIN_SOLVE_S:
             seconds = alone.left() * weights[k] / sum(weights[k:])
             model, r = solve_truck(ctx, spec, settings, seconds, hints)
             n_solves += 1
         if r is not None and r.has_solution and (inc is None or r.objective <= inc.finish + 1e-9):
             sols[spec.index] = model.extract()[0]
-            lower = max(b for b in (r.bound, inc and inc.lower) if b is not None) if (
-                r.bound is not None or (inc and inc.lower is not None)) else None
-            comp_res[spec.index] = r.with_(bound=lower) if lower is None or lower <= r.objective + 1e-9 else r
+            comp_res[spec.index] = _with_bound(r, r.objective, r.bound, inc and inc.lower, mip_gap=settings.mip_gap)
         elif inc is not None:
-            bounds = [b for b in (r.bound if r is not None else None, inc.lower) if b is not None]
-            bound = min(inc.finish, max(bounds)) if bounds else None
-            res = SolveResult("feasible", inc.finish, bound, 0.0, "incumbent")
             sols[spec.index] = inc.sol
-            comp_res[spec.index] = res.with_(status="optimal") if res.proven(settings.mip_gap) else res
+            comp_res[spec.index] = _with_bound(SolveResult("feasible", inc.finish, None, 0.0, "incumbent"), inc.finish,
+                                               r.bound if r is not None else None, inc.lower, mip_gap=settings.mip_gap)
         elif r is not None and r.status == "infeasible":
             unplanned[spec.index] = diagnose(ctx, spec, settings, min(seconds, alone.left()))
         else:
             unplanned[spec.index] = f"truck {inst.trucks[spec.index].id}: no plan found within the time limit"
+    # time left by the trucks that proved fast goes to those that did not, most room first; when no
+    # station is over capacity the port loop needs no time, so this pass may use it all (keeping the
+    # fleet queue-free)
+    quiet = not (settings.port_capacity and station_conflicts(ctx, sols))
+    second = work if quiet else alone
+    again = sorted((s for s in todo if s.index in sols and comp_res[s.index].status != "optimal"),
+                   key=lambda s: -(comp_res[s.index].objective - (comp_res[s.index].bound or 0.0)))
+    for k, spec in enumerate(again):
+        if second.left() < MIN_SOLVE_S:
+            break
+        old = comp_res[spec.index]
+        model, r = solve_truck(ctx, spec, settings, second.left() / (len(again) - k),
+                               {**hints, spec.index: sols[spec.index].arcs()})
+        n_solves += 1
+        new = model.extract()[0] if r.has_solution and r.objective < old.objective - 1e-9 else None
+        if new is not None and quiet and settings.port_capacity and station_conflicts(ctx, {**sols, spec.index: new}):
+            new = None  # it would need the port loop, which has no time left
+        if new is not None:
+            sols[spec.index] = new
+            comp_res[spec.index] = _with_bound(r, r.objective, r.bound, old.bound, mip_gap=settings.mip_gap)
+        else:
+            comp_res[spec.index] = _with_bound(old, old.objective, r.bound, old.bound, mip_gap=settings.mip_gap)
     planned = [s for s in specs if s.index in sols]
     if not planned:
         proofs = all("within the time limit" not in w for w in unplanned.values())
@@ -205,6 +223,13 @@ def _replay_in_time(ctx: Ctx, planned: list[TruckSpec], acts_by: dict[int, list]
         if not new:
             return steps, late
         late.update(new)
+
+
+def _with_bound(r: SolveResult, objective: float, *bounds: float | None, mip_gap: float) -> SolveResult:
+    """`r` with the best of the valid `bounds` (never above `objective`), optimal when it proves the gap."""
+    known = [b for b in bounds if b is not None]
+    out = r.with_(objective=objective, bound=min(objective, max(known)) if known else None)
+    return out.with_(status="optimal") if out.proven(mip_gap) else out
 
 
 def _room(inc: Incumbent | None) -> float:
