@@ -16,11 +16,7 @@ from typing import Any
 from ..errors import SolverError
 from ..instance import Instance
 from ..plan import Plan
-from .core.deadline import Deadline
-from .heuristics.construct import construct_routes
-from .heuristics.hgs import HGS, HGSParams
-from .heuristics.orders import charging_reserve_s
-from .heuristics.problem import Problem
+from .heuristics.hgs import HGSParams, hgs_orders
 from .planners import check_options, exact_charging, make_plan
 
 HGS_OPTIONS = ("max_iterations", "granular")
@@ -44,22 +40,13 @@ def plan_hgs(inst: Instance, **kw: Any) -> Plan:
     extra = {k: kw.pop(k) for k in HGS_OPTIONS if k in kw}
     kw = check_options(kw)
     params = _params(extra)
-    t0 = time.perf_counter()
     tl = float(kw.get("time_limit", 60.0))
-    seed = int(kw.get("seed", 0))
-    prob = Problem(inst, kw.get("mode"), K=kw.get("max_chargers_per_leg", 2))
-    routes, c0, bad = construct_routes(prob, kw.get("n_starts", 8), deadline=t0 + 0.1 * tl)
-    if bad:
-        return make_plan("hgs", inst, "infeasible", [], t0, prob.unservable_reason(bad))
-    reserve = charging_reserve_s(prob, routes or [[0]] * 3, tl)
-    res = HGS(prob, params, seed).solve(Deadline(0.0, end=t0 + tl - reserve), routes)
-    info: dict[str, Any] = {"construct_h": c0, "search_h": res.cost, "hgs_iterations": res.iterations,
-                            "hgs_restarts": res.restarts, "dp_evaluations": res.dp_runs}
-    if res.routes is None:
-        # no feasible solution found in the time: that proves nothing about the instance
-        return make_plan("hgs", inst, "time_limit", [], t0,
-                         "the construction and the search found no routes serving every delivery in the time limit",
-                         info)
+    found = hgs_orders(inst, time_limit=tl, seed=int(kw.get("seed", 0)), mode=kw.get("mode"),
+                       max_chargers_per_leg=kw.get("max_chargers_per_leg", 2), n_starts=kw.get("n_starts", 8),
+                       params=params)
+    t0 = found.t0
+    if not found.ok:
+        return make_plan("hgs", inst, found.status, [], t0, found.reason, found.info)
     # a truck the label DP cannot charge is left to the MILP, which plans it or says why not (partial)
     left = tl - (time.perf_counter() - t0)
-    return exact_charging(inst, prob, res.routes, left, kw, "hgs", t0, info)
+    return exact_charging(inst, found.prob, found.routes, left, kw, "hgs", t0, dict(found.info))

@@ -1,7 +1,8 @@
 """`plan_pool_milp`: assignment and routing of a delivery pool by set partitioning over routes.
 
-1. A heuristic plan: the OR-Tools order layer (`heuristics.ortools_orders`) for a share of the time;
-   its label-DP cost is the upper bound `ub` (driving + charging hours).
+1. A heuristic plan for a share of the time: the hybrid genetic search (`heuristics.hgs.hgs_orders`, the
+   default) or the OR-Tools order layer (`heuristics.ortools_orders`, option ``heuristic=ortools``); its
+   label-DP cost is the upper bound `ub` (driving + charging hours).
 2. Columns are delivery subsets, each with a lower bound on its best route (`relaxed`: labelling with a
    relaxed charging model); the LP by column generation with exact pricing (`pricing.generate`), then
    reduced-cost fixing with `ub`: every column a plan better than the heuristic's may use.
@@ -10,8 +11,8 @@
    columns — a lower bound (`_integer_bound`) —, then with lazy costing: the columns of each optimum
    get their real cost (best order by the label DP, `orders`) until one uses only costed columns
    (`_lazy_plan`).
-4. Nothing proven in time: the time left goes to the heuristic's search (`heuristics.Search`) from
-   the best routes so far.
+4. Nothing proven in time: the time left goes to the hybrid genetic search (`heuristics.hgs.HGS`)
+   seeded with the best routes so far.
 5. The best routes by the label DP charged exactly (`charging.charge_routes`: the sequential MILP, else
    the DP's plan), the heuristic's too when they differ; the better plan is kept, so the plan is never
    worse than the heuristic's.
@@ -32,10 +33,11 @@ import numpy as np
 
 from ....errors import SolverError
 from ....plan import Plan
+from ...core.deadline import Deadline
+from ...heuristics.hgs import HGS, HGSParams, hgs_orders
 from ...heuristics.orders import charging_reserve_s, ortools_orders
 from ...heuristics.problem import Problem
 from ...heuristics.route_cost import INF
-from ...heuristics.search import Search
 from ...heuristics.vehicles import fleet_value
 from ..types import Settings
 from .charging import Charged, Solve, charge_routes
@@ -53,7 +55,8 @@ BOUND_SHARE = 0.5  # of the time left then for the integer bound (the rest: the 
 GRID_WORK, GRID_WORK_SMALL, SMALL, GRID_RANGE = 4200, 12800, 12, (50, 800)
 MAX_KEPT = 60_000  # columns of the integer master (beyond: the least reduced costs, no integer bound)
 BIG = 1e4  # cost of a column whose subset has no feasible order (hours)
-OPTIONS = {"tol_frac", "respect_mask", "max_exact", "formulation", "heuristic_share"}
+OPTIONS = {"tol_frac", "respect_mask", "max_exact", "formulation", "heuristic_share", "heuristic"}
+HEURISTICS = {"hgs": hgs_orders, "ortools": ortools_orders}  # the start plan's order layer, by option value
 
 
 def _check(mode, time_limit, max_chargers_per_leg, extra) -> None:
@@ -70,6 +73,9 @@ def _check(mode, time_limit, max_chargers_per_leg, extra) -> None:
     share = extra.get("heuristic_share", HEURISTIC_SHARE)
     if not 0.0 < float(share) < 1.0:
         raise SolverError(f"must be in (0, 1) (got {share})", "heuristic_share", "milp")
+    h = extra.get("heuristic", "hgs")
+    if h not in HEURISTICS:
+        raise SolverError(f"must be one of {', '.join(sorted(HEURISTICS))} (got {h!r})", "heuristic", "milp")
 
 
 def _grid(n: int, chargers: int) -> int:
@@ -172,6 +178,7 @@ def plan_pool_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60
     except ImportError as exc:  # pragma: no cover - dependency problem
         raise SolverError(f"needs pyomo and highspy: {exc}", "dependencies", "milp") from None
     share = float(extra.pop("heuristic_share", HEURISTIC_SHARE))
+    orders = HEURISTICS[extra.pop("heuristic", "hgs")]
     t0 = time.perf_counter()
     tl = float(time_limit)
     deadline = t0 + tl
@@ -192,8 +199,8 @@ def plan_pool_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60
             p = dataclasses.replace(p, objective=obj, bound=bound, gap=gap)
         return p
 
-    found = ortools_orders(inst, time_limit=share * tl, seed=int(seed), mode=mode,
-                           max_chargers_per_leg=int(max_chargers_per_leg), verbose=bool(verbose))
+    found = orders(inst, time_limit=share * tl, seed=int(seed), mode=mode,
+                   max_chargers_per_leg=int(max_chargers_per_leg), verbose=bool(verbose))
     prob = found.prob
     heur = found.routes if found.ok else None
     info.update({f"heuristic_{k}": v for k, v in found.info.items() if isinstance(v, (int, float, str))})
@@ -281,8 +288,9 @@ def plan_pool_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60
     if cands and not (valid and gen.fixed) and deadline - reserve - time.perf_counter() > 0.5:
         # nothing proven: the time left goes to the heuristic's search, from the best routes so far
         start_routes = cands[0]
-        more, _ = Search(prob, deadline - reserve, int(seed)).run([list(r) for r in start_routes])
-        if _dp_total(prob, more) < _dp_total(prob, start_routes) - 1e-9:
+        more = HGS(prob, HGSParams(), int(seed)).solve(Deadline(0.0, end=deadline - reserve),
+                                                       [list(r) for r in start_routes]).routes
+        if more is not None and _dp_total(prob, more) < _dp_total(prob, start_routes) - 1e-9:
             cands.insert(0, more)
             info["search_more_h"] = _dp_total(prob, more)
     if not cands:

@@ -180,3 +180,19 @@ def test_the_bound_is_never_above_the_best_known_plan_of_a_public_instance():
     assert plan.status in ("optimal", "feasible"), plan.reason
     service = plan.predicted_totals()["unloading_time_h"]
     assert plan.bound is None or plan.bound - service <= read_bks(data)["tc1c10s2cf2"] + 1e-9
+
+
+@pytest.mark.parametrize("heuristic", ["hgs", "ortools"])
+def test_either_start_heuristic_matches_brute_force(heuristic):
+    inst = _tiny(5, stops=5)
+    plan = solve_instance(inst, "milp", time_limit=8.0, mip_gap=0.02, heuristic=heuristic)
+    assert plan.status == "optimal", (plan.status, plan.reason)
+    assert plan.objective <= _brute_force(inst) * 1.02 + 1e-6
+    assert ("heuristic_hgs_iterations" in dict(plan.info)) == (heuristic == "hgs")
+
+
+def test_an_unknown_start_heuristic_is_refused():
+    from etruck_opt.errors import SolverError
+
+    with pytest.raises(SolverError, match="heuristic"):
+        solve_instance(_tiny(5, stops=5), "milp", time_limit=2.0, heuristic="tabu")
