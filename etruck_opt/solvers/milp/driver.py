@@ -178,7 +178,7 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
             pass
         acts_by[spec.index] = acts
     planned = [s for s in planned if s.index in acts_by]
-    steps, late = _replay_in_time(ctx, planned, acts_by)
+    steps, late = replay_in_time(ctx, planned, acts_by, budget.before(FINISH_RESERVE_S))
     if late:  # queues the port loop had no time to remove push these trucks past their limits
         unplanned.update(late)
         dropped = True
@@ -204,25 +204,44 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
     return done(status, reason, obj, bound, routes, info)
 
 
-def _replay_in_time(ctx: Ctx, planned: list[TruckSpec], acts_by: dict[int, list]) -> tuple[dict, dict[int, str]]:
+def replay_in_time(ctx: Ctx, planned: list[TruckSpec], acts_by: dict[int, list],
+                    budget: Deadline) -> tuple[dict, dict[int, str]]:
     """The nominal replay of the planned trucks, without those whose replayed finish (queues
     included) passes their max_duration_h or the horizon: (steps per truck, late truck → reason).
-    Leaving a truck out never delays another (FCFS), so the replay is repeated until none is late."""
-    late: dict[int, str] = {}
-    while True:
-        kept = [s for s in planned if s.index not in late]
-        steps = fleet_replay(ctx, kept, acts_by)
-        new = {}
+
+    Leaving a truck out never delays another (FCFS), so the late ones are left out until none is.
+    Dropping every late truck of a pass at once leaves out more than needed (one left out may make
+    another in time), so the left-out trucks are then offered back one by one, least late first,
+    and each stays when the whole replay stays in time; this stops at the deadline."""
+    def late_in(steps: dict, kept: list[TruckSpec]) -> dict[int, tuple[float, str]]:
+        out = {}
         for s in kept:
             finish = steps[s.index][-1].time_h if steps[s.index] else s.t0
             limit, name = min((s.horizon, "max_time_h"), (s.max_finish if s.max_finish is not None else INF,
                                                          "max_duration_h"))
             if finish > limit + 1e-6:
-                new[s.index] = (f"truck {ctx.inst.trucks[s.index].id}: queues at its stations push its finish to "
-                                f"{finish:.4g} h, past {name} = {limit:g} (the port loop ran out of time)")
+                why = (f"truck {ctx.inst.trucks[s.index].id}: queues at its stations push its finish to "
+                       f"{finish:.4g} h, past {name} = {limit:g} (the port loop ran out of time)")
+                out[s.index] = (finish - limit, why)
+        return out
+
+    late: dict[int, tuple[float, str]] = {}
+    while True:
+        kept = [s for s in planned if s.index not in late]
+        steps = fleet_replay(ctx, kept, acts_by)
+        new = late_in(steps, kept)
         if not new:
-            return steps, late
+            break
         late.update(new)
+    for i in sorted(late, key=lambda j: late[j][0]):
+        if budget.left() <= 0:
+            break
+        trial = [s for s in planned if s.index not in late or s.index == i]
+        trial_steps = fleet_replay(ctx, trial, acts_by)
+        if not late_in(trial_steps, trial):
+            del late[i]
+            steps = trial_steps
+    return steps, {i: why for i, (_, why) in late.items()}
 
 
 def _with_bound(r: SolveResult, objective: float, *bounds: float | None, mip_gap: float) -> SolveResult:

@@ -177,3 +177,29 @@ def test_a_partial_plan_that_drops_a_planned_trucks_delivery_does_not_keep_its_s
     plan = solve_instance(inst, "fake")
     assert plan.status == "infeasible" and "deliveries of planned trucks unserved (n4)" in plan.reason
     assert solve_instance(inst, "milp", time_limit=10).status == "partial"  # T1's own deliveries may be left
+
+
+def test_late_trucks_left_out_are_offered_back_when_the_others_leave_room(monkeypatch):
+    """A at a one-port station first, then B, then C: with all three both B and C finish late; with
+    B left out C is in time, so only B may be left out (dropping every late truck at once lost C)."""
+    from types import SimpleNamespace as NS
+
+    from etruck_opt.solvers.core.deadline import Deadline
+    from etruck_opt.solvers.milp import driver
+
+    def replay(ctx, kept, acts_by):  # FCFS at one port, 10 h charges, arrivals in index order
+        t, out = 0.0, {}
+        for s in sorted(kept, key=lambda s: s.index):
+            t += 10.0
+            out[s.index] = [NS(time_h=t)]
+        return out
+
+    monkeypatch.setattr(driver, "fleet_replay", replay)
+    ctx = NS(inst=NS(trucks=[NS(id="A"), NS(id="B"), NS(id="C")]))
+    specs = [NS(index=0, t0=0.0, horizon=100.0, max_finish=None), NS(index=1, t0=0.0, horizon=19.0, max_finish=None),
+             NS(index=2, t0=0.0, horizon=25.0, max_finish=None)]
+    steps, late = driver.replay_in_time(ctx, specs, {}, Deadline(10.0))
+    assert sorted(late) == [1] and "truck B" in late[1] and "past max_time_h = 19" in late[1]
+    assert sorted(steps) == [0, 2] and steps[2][-1].time_h == 20.0
+    _, late = driver.replay_in_time(ctx, specs, {}, Deadline(0.0))  # no time to offer them back
+    assert sorted(late) == [1, 2]
