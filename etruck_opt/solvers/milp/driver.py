@@ -27,7 +27,7 @@ from .incumbent import Incumbent, Incumbents
 from .portfolio import diagnose, solve_truck
 from .ports import PortCoupling, station_conflicts
 from .specs import flexible_spec, n_deliveries, sequential_spec, tour_k_min
-from .types import FULL_DFJ, INF, Settings, TruckSolution, TruckSpec
+from .types import FULL_DFJ, INF, Settings, TruckSolution, TruckSpec, check_options
 
 
 def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: str = "milp",
@@ -300,6 +300,9 @@ def _left_out_reason(inst: Any, unplanned: dict[int, str]) -> str:
             + "; ".join(why for _, why in items[:5]) + more)
 
 
+OPTIONS = {"tol_frac", "respect_mask", "max_exact", "formulation"}  # the extra options of the per-truck MILP
+
+
 def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, mip_gap: float = 1e-4,
               threads: int = 1, seed: int = 0, verbose: bool = False, port_capacity: bool = True,
               discrete: bool = False, max_chargers_per_leg: int = 2, **extra: Any) -> Plan:
@@ -312,15 +315,7 @@ def plan_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60.0, m
         return plan_pool_milp(inst, mode=mode, time_limit=time_limit, mip_gap=mip_gap, threads=threads, seed=seed,
                               verbose=verbose, port_capacity=port_capacity, discrete=discrete,
                               max_chargers_per_leg=max_chargers_per_leg, solve=solve_milp, **extra)
-    if max_chargers_per_leg not in (0, 1, 2):
-        raise SolverError(f"must be 0, 1 or 2 (got {max_chargers_per_leg})", "max_chargers_per_leg", "milp")
-    if mode not in (None, "sequential", "flexible"):
-        raise SolverError(f"must be 'sequential' or 'flexible' (got {mode!r})", "mode", "milp")
-    if time_limit is None or time_limit <= 0:
-        raise SolverError(f"must be > 0 (got {time_limit})", "time_limit", "milp")
-    unknown = set(extra) - {"tol_frac", "respect_mask", "max_exact", "formulation"}
-    if unknown:
-        raise SolverError(f"unknown option(s): {', '.join(sorted(unknown))}", "options", "milp")
+    check_options(mode, time_limit, max_chargers_per_leg, extra, OPTIONS)
     if extra.get("formulation", "auto") not in ("auto", "agg", "disagg", "segments"):
         raise SolverError(f"must be auto, agg, disagg or segments (got {extra['formulation']!r})",
                           "formulation", "milp")

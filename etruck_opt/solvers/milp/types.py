@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+from ...errors import SolverError
 from ..core.options import Option
 from ..core.pwl import DEFAULT_TOL_FRAC
 
@@ -113,3 +114,18 @@ class TruckSolution:
     def arcs(self) -> list[tuple[int, int]]:
         """The route's (p, q) stop pairs, a MIP start for the same truck."""
         return [(leg.p, leg.q) for leg in self.legs]
+
+
+def check_options(mode: str | None, time_limit: float | None, max_chargers_per_leg: int, extra: dict,
+                  allowed: set[str] | frozenset[str]) -> None:
+    """The options every MILP (per-truck and pool) takes, checked alike: a bad one raises SolverError
+    naming it; `allowed`: the extra option names this MILP knows."""
+    if max_chargers_per_leg not in (0, 1, 2):
+        raise SolverError(f"must be 0, 1 or 2 (got {max_chargers_per_leg})", "max_chargers_per_leg", "milp")
+    if mode not in (None, "sequential", "flexible"):
+        raise SolverError(f"must be 'sequential' or 'flexible' (got {mode!r})", "mode", "milp")
+    if time_limit is None or time_limit <= 0:
+        raise SolverError(f"must be > 0 (got {time_limit})", "time_limit", "milp")
+    unknown = set(extra) - set(allowed)
+    if unknown:
+        raise SolverError(f"unknown option(s): {', '.join(sorted(unknown))}", "options", "milp")

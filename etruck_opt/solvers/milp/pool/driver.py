@@ -39,7 +39,7 @@ from ...heuristics.orders import charging_reserve_s, ortools_orders
 from ...heuristics.problem import Problem
 from ...heuristics.route_cost import INF
 from ...heuristics.vehicles import fleet_value
-from ..types import Settings
+from ..types import Settings, check_options
 from .charging import Charged, Solve, charge_routes
 from .master import IntegerMaster
 from .orders import best_order
@@ -61,15 +61,7 @@ HEURISTICS = {"hgs": hgs_orders, "ortools": ortools_orders}  # the start plan's 
 
 def _check(mode, time_limit, max_chargers_per_leg, extra) -> None:
     """Options checked as `plan_milp` checks them (SolverError)."""
-    if max_chargers_per_leg not in (0, 1, 2):
-        raise SolverError(f"must be 0, 1 or 2 (got {max_chargers_per_leg})", "max_chargers_per_leg", "milp")
-    if mode not in (None, "sequential", "flexible"):
-        raise SolverError(f"must be 'sequential' or 'flexible' (got {mode!r})", "mode", "milp")
-    if time_limit is None or time_limit <= 0:
-        raise SolverError(f"must be > 0 (got {time_limit})", "time_limit", "milp")
-    unknown = set(extra) - OPTIONS
-    if unknown:
-        raise SolverError(f"unknown option(s): {', '.join(sorted(unknown))}", "options", "milp")
+    check_options(mode, time_limit, max_chargers_per_leg, extra, OPTIONS)
     share = extra.get("heuristic_share", HEURISTIC_SHARE)
     if not 0.0 < float(share) < 1.0:
         raise SolverError(f"must be in (0, 1) (got {share})", "heuristic_share", "milp")
