@@ -208,7 +208,8 @@ class PortCoupling:
             if not conflicts:
                 break
             if time.perf_counter() >= self.deadline:
-                self.reason = f"time limit: {len(conflicts)} station(s) still over capacity (the simulator will queue)"
+                n_over = len(station_conflicts(ctx, self.sols))  # the given-up stations count too
+                self.reason = f"time limit: {n_over} station(s) still over capacity (the simulator will queue)"
                 break
             self.rounds += 1
             involved = set().union(*(ts for _, ts in conflicts))
