@@ -3,7 +3,7 @@
   milp          the MILP (port-aware by default); options as key=value pairs after 'milp:', e.g.
                 'milp:port_capacity=0,time_limit=30', 'milp:noports' (= port_capacity=0),
                 mode=flexible|sequential, discrete=1, k=1
-  nn2opt, nn2opt+, ortools, construct
+  nn2opt, nn2opt+, ortools, construct, hgs
                 that planner; 'ortools:time_limit=10'
   plan          follow a saved plan: 'plan:PATH.json' (or 'PATH.json')
 
@@ -138,7 +138,12 @@ def construct_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
     return follow_planner("construct", instance, arg, seed)
 
 
-POOL_METHODS = ("ortools", "construct", "nn2opt", "nn2opt+")
+def hgs_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
+    """Plan with the hybrid genetic search on the exact route cost, then follow."""
+    return follow_planner("hgs", instance, arg, seed)
+
+
+POOL_METHODS = ("milp", "hgs", "ortools", "construct", "nn2opt", "nn2opt+")  # planners that assign a pool
 
 
 def instance_to_run(inst: Any, policy: Any, spec: str) -> Any:

@@ -24,6 +24,7 @@ POLICIES: dict[str, str | Callable[..., Any]] = {
     "nn2opt+": "etruck_opt.policies.planned:nn2opt_plus_policy",
     "ortools": "etruck_opt.policies.planned:ortools_policy",
     "construct": "etruck_opt.policies.planned:construct_policy",
+    "hgs": "etruck_opt.policies.planned:hgs_policy",
     "graphppo": "etruck_opt.learn.policies:graphppo_policy",
     "maskppo": "etruck_opt.learn.policies:maskppo_policy",
     "ppo": "etruck_opt.learn.policies:ppo_policy",

@@ -12,10 +12,10 @@ from tests.helpers import ROOT
 
 def test_every_planner_is_a_policy():
     names = set(policy_names())
-    assert {"milp", "milp-replan", "nn2opt", "nn2opt+", "ortools", "construct"} <= names
+    assert {"milp", "milp-replan", "nn2opt", "nn2opt+", "ortools", "construct", "hgs"} <= names
 
 
-@pytest.mark.parametrize("method", ["nn2opt+", "ortools"])
+@pytest.mark.parametrize("method", ["nn2opt+", "ortools", "hgs"])
 def test_planner_policy_follows_its_plan_without_deviation(method):
     inst = load_instance(ROOT / "instances" / "1T3S.json").deterministic()
     policy = load_policy(f"{method}:time_limit=3", inst, 0)

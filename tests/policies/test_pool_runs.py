@@ -34,4 +34,16 @@ def test_policies_without_a_plan_refuse_a_pool_instance(tmp_path):
         r = etruck("simulate", str(inst), "--policy", policy)
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr
-        assert "ortools" in lines[0] and "construct" in lines[0]
+        assert all(m in lines[0] for m in ("milp", "hgs", "ortools", "construct"))
+
+
+def test_the_pool_planners_run_as_policies(tmp_path):
+    """Every method the refusal names plans the pool and is followed with every delivery served."""
+    from etruck_opt.policies.planned import POOL_METHODS
+
+    inst, n = _pool_instance(tmp_path)
+    for method in ("milp", "hgs"):
+        assert method in POOL_METHODS
+        r = ok(etruck("simulate", str(inst), "--policy", f"{method}:time_limit=10", "--deterministic", "--json"))
+        summary = json.loads(r.stdout)["summary"]
+        assert summary["deliveries"]["mean"] == n and summary["success"]["mean"] == 1.0, method

@@ -31,7 +31,7 @@ def test_builtin_names():
 
 
 BUILTINS = {"heuristic", "heuristic+", "random", "nn2opt-tour", "milp", "milp-replan", "plan", "nn2opt", "nn2opt+",
-            "ortools", "construct", "graphppo", "maskppo", "ppo"}
+            "ortools", "construct", "hgs", "graphppo", "maskppo", "ppo"}
 
 
 def test_policy_names_list_every_builtin_without_importing_them():
