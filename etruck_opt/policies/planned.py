@@ -22,6 +22,7 @@ from ..errors import InstanceError, SolverError
 from ..plan import Plan, PlanFollower, instance_fingerprint
 from ..solvers import solve_instance
 from ..solvers.heuristics.routes import assign_routes
+from ..solvers.registry import pool_methods
 from .spec import option_number, parse_options, truthy
 
 PLANNER_TIME_LIMIT_S = 10.0
@@ -143,8 +144,6 @@ def hgs_policy(instance: Any, arg: str | None, seed: int) -> PlanFollower:
     return follow_planner("hgs", instance, arg, seed)
 
 
-POOL_METHODS = ("milp", "hgs", "ortools", "construct", "nn2opt", "nn2opt+")  # planners that assign a pool
-
 
 def instance_to_run(inst: Any, policy: Any, spec: str) -> Any:
     """The instance the simulator runs for `policy`: an instance without a delivery pool as it is;
@@ -162,7 +161,7 @@ def instance_to_run(inst: Any, policy: Any, spec: str) -> Any:
     if plan is None:
         raise InstanceError(spec, "policy", f"needs every delivery assigned to a truck; this instance has "
                                             f"{len(inst.deliveries_pool)} in its pool: use a planner that assigns "
-                                            f"them ({', '.join(POOL_METHODS)}) or a plan saved by one")
+                                            f"them ({', '.join(pool_methods())}) or a plan saved by one")
     if not plan.routes:
         raise InstanceError(spec, "plan", f"no routes for the pooled deliveries ({plan.status}: "
                                           f"{plan.reason or 'no reason given'})")

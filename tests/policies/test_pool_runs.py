@@ -39,11 +39,11 @@ def test_policies_without_a_plan_refuse_a_pool_instance(tmp_path):
 
 def test_the_pool_planners_run_as_policies(tmp_path):
     """Every method the refusal names plans the pool and is followed with every delivery served."""
-    from etruck_opt.policies.planned import POOL_METHODS
+    from etruck_opt.solvers.registry import pool_methods
 
     inst, n = _pool_instance(tmp_path)
     for method in ("milp", "hgs"):
-        assert method in POOL_METHODS
+        assert method in pool_methods()
         r = ok(etruck("simulate", str(inst), "--policy", f"{method}:time_limit=10", "--deterministic", "--json"))
         summary = json.loads(r.stdout)["summary"]
         assert summary["deliveries"]["mean"] == n and summary["success"]["mean"] == 1.0, method
