@@ -44,12 +44,14 @@ class RouteCost:
     b_min (α-conservative, as the MILP) or meets the maximum duration."""
 
     def __init__(self, inst: Instance, cap: float, bmin: float, grid: int | None = None, K: int = 2,
-                 respect_mask: bool = True, max_singles: int = 6, fleet: FleetData | None = None):
+                 respect_mask: bool = True, max_singles: int = 6, fleet: FleetData | None = None,
+                 alternatives: int = 0):
         self.inst = inst
         self.alpha = a = float(inst.decision.alpha)
         self.cap, self.bmin, self.K = float(cap), float(bmin), int(K)
         fleet = fleet or FleetData(inst)
         self.E = fleet.energy_alpha
+        self.En = fleet.energy  # nominal (the options carry both)
         self.T = fleet.time
         self.Tl = self.T.tolist()
         self.cn = fleet.charger_nodes
@@ -67,6 +69,7 @@ class RouteCost:
         self.TL = [np.interp(self.levels, b, t) for b, t in self.knots]
         self.require = respect_mask and inst.decision.require_reachable_charger
         self.max_singles = max_singles
+        self.alternatives = alternatives  # dominated single-charger detours kept too (for contended ports)
         self._opts: dict[tuple[int, int], list[Option]] = {}
         self._cache: dict[tuple, float] = {}
         self._prefix: dict[tuple, tuple] = {}
@@ -84,7 +87,7 @@ class RouteCost:
         R = self.cap - self.bmin - EPS_KWH
         out: list[Option] = []
         if E[u, v] <= R and np.isfinite(T[u, v]):
-            out.append(Option((), (float(E[u, v]),), (float(T[u, v]),)))
+            out.append(Option((), (float(E[u, v]),), (float(T[u, v]),), en=(float(self.En[u, v]),)))
         if self.K >= 1 and self.S:
             ok = (cn != u) & (cn != v)
             e1, e2 = E[u, cn], E[cn, v]
@@ -93,9 +96,11 @@ class RouteCost:
             grp = np.array(self.group)
             keep = nondominated_singles(good, grp, ts, e1, e2)
             keep.sort(key=lambda k: ts[k])
-            for k in keep[: self.max_singles]:
+            extra = [int(k) for k in good[np.argsort(ts[good], kind="stable")] if int(k) not in keep]
+            for k in keep[: self.max_singles] + extra[: self.alternatives]:
                 c = int(cn[k])
-                out.append(Option((k,), (float(e1[k]), float(e2[k])), (float(T[u, c]), float(T[c, v]))))
+                out.append(Option((k,), (float(e1[k]), float(e2[k])), (float(T[u, c]), float(T[c, v])),
+                                  en=(float(self.En[u, c]), float(self.En[c, v]))))
             if self.K >= 2 and (self.S <= 6 or not out):
                 first = np.flatnonzero(ok & (e1 <= R) & np.isfinite(T[u, cn]))
                 last = np.flatnonzero(ok & (e2 <= R) & np.isfinite(T[cn, v]))
@@ -118,7 +123,8 @@ class RouteCost:
                 for _, k1, k2 in pairs[: 16 if self.S <= 6 else 6]:
                     c1, c2 = int(cn[k1]), int(cn[k2])
                     out.append(Option((k1, k2), (float(e1[k1]), float(E[c1, c2]), float(e2[k2])),
-                                    (float(T[u, c1]), float(T[c1, c2]), float(T[c2, v]))))
+                                    (float(T[u, c1]), float(T[c1, c2]), float(T[c2, v])),
+                                    en=(float(self.En[u, c1]), float(self.En[c1, c2]), float(self.En[c2, v]))))
         self._opts[key] = out
         return out
 

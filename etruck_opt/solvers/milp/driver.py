@@ -221,7 +221,8 @@ def replay_in_time(ctx: Ctx, planned: list[TruckSpec], acts_by: dict[int, list],
                                                          "max_duration_h"))
             if finish > limit + 1e-6:
                 why = (f"truck {ctx.inst.trucks[s.index].id}: queues at its stations push its finish to "
-                       f"{finish:.4g} h, past {name} = {limit:g} (the port loop ran out of time)")
+                       f"{finish:.4g} h, past {name} = {limit:g} (stations still over capacity when the port "
+                       "loop ended)")
                 out[s.index] = (finish - limit, why)
         return out
 

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..core.deadline import Deadline
 from ..core.options import Option
+from ..core.windows import PortWindows, start_times
 from ..heuristics import tsp
 from ..heuristics.problem import Problem
 from ..heuristics.route_cost import RouteCost
@@ -18,6 +21,7 @@ from ..heuristics.search import Search
 from .context import Ctx
 from .specs import NULL
 from .types import INF, ChargeVisit, Leg, PortVisit, TruckSolution, TruckSpec
+from .windowed_dp import WindowedDP
 
 
 @dataclass(frozen=True)
@@ -81,10 +85,12 @@ def _option(ctx: Ctx, u: int, v: int, chargers: tuple[int, ...]) -> Option:
 
 
 def as_solution(ctx: Ctx, spec: TruckSpec, positions: list[int], charges: list[list[tuple[int, float]]],
-                K: int) -> TruckSolution | None:
+                K: int, ports: PortWindows | None = None) -> TruckSolution | None:
     """The route through the spec's stops `positions` (start first) with per leg the charges
     [(charger, target kWh)], timed as the model times it (a charge lasts from the nominal arrival
-    level to the target; the α-level must stay above b_min); None if it breaks the battery's limits."""
+    level to the target; the α-level must stay above b_min); None if it breaks the battery's limits.
+    With `ports`, each charge starts when the port-window rule lets it (None where it cannot, or
+    when the waits push the finish past the horizon)."""
     t, b, bn = spec.t0, spec.b0, spec.b0
     legs, visits = [], []
     stops = spec.stops
@@ -104,9 +110,14 @@ def as_solution(ctx: Ctx, spec: TruckSpec, positions: list[int], charges: list[l
             pwl = ctx.pwl(ctx.curve_group[k], spec.cap, spec.bmin)
             dur = max(0.0, pwl(target) - pwl(bn))
             slot = (spec.index, p, K - o.m + j + 1)
-            done.append(ChargeVisit(k, target, None, 0.0, t, t, t + dur, slot))
-            visits.append(PortVisit(k, t, t + dur, slot))
-            t, b, bn = t + dur, target, target
+            start = t
+            if ports is not None and ports.of(k):
+                start = float(start_times(np.array(t), np.array(dur), ports.of(k), ports.wait_ok))
+                if start != start:  # NaN: no start the rule allows
+                    return None
+            done.append(ChargeVisit(k, target, None, start - t, t, start, start + dur, slot))
+            visits.append(PortVisit(k, start, start + dur, slot))
+            t, b, bn = start + dur, target, target
         t += o.t[o.m]
         b, bn = min(spec.cap, b - o.e[o.m]), min(spec.cap, bn - o.e_nom[o.m])
         if b < spec.bmin - 1e-9:
@@ -114,6 +125,8 @@ def as_solution(ctx: Ctx, spec: TruckSpec, positions: list[int], charges: list[l
         t += stops[q].unload if stops[q].kind == "delivery" else 0.0
         legs.append(Leg(p, q, o, tuple(done)))
     if spec.max_finish is not None and t > spec.max_finish + 1e-9:
+        return None
+    if ports is not None and t > spec.horizon + 1e-9:
         return None
     return TruckSolution(spec.index, tuple(legs), tuple(visits), t)
 
@@ -134,6 +147,7 @@ class Incumbents:
         self.ctx, self.mode, self.seed = ctx, mode, seed
         st = ctx.settings
         self._evs: dict[tuple[float, float], RouteCost] = {}
+        self._wdps: dict[tuple[float, float, int], WindowedDP] = {}
         self._prob: Problem | None = None
         self.K, self.respect = st.K, st.respect_mask
 
@@ -171,6 +185,27 @@ class Incumbents:
         if cost == INF:
             return None
         return as_solution(self.ctx, spec, _positions(spec, order), legs, self.K)
+
+    def around(self, spec: TruckSpec, sol: TruckSolution, blocked: dict, wait_ok: bool,
+               alternatives: int = 0) -> TruckSolution | None:
+        """The truck's route `sol` (its delivery order kept) charged again around the windows
+        `blocked` (charger → hours in which no port is free) by the windowed DP, with the
+        `alternatives` fastest dominated detours of each leg too; None if it finds none."""
+        if spec.empty or spec.start_charger >= 0:
+            return None
+        key = (spec.cap, spec.bmin, alternatives)
+        dp = self._wdps.get(key)
+        if dp is None:
+            dp = self._wdps[key] = WindowedDP(self.ctx, spec.cap, spec.bmin, self.K, self.respect, alternatives)
+        order = [spec.stops[leg.q].node for leg in sol.legs if spec.stops[leg.q].kind == "delivery"]
+        stops = spec.stops
+        end = stops[spec.terminal].node if stops[spec.terminal].kind == "end" else None
+        last = min(spec.horizon, spec.max_finish if spec.max_finish is not None else INF)
+        ports = PortWindows(blocked, wait_ok, spec.t0)
+        hours, legs = dp.plan(stops[0].node, order, end, spec.b0, last - spec.t0, ports)
+        if hours == INF:
+            return None
+        return as_solution(self.ctx, spec, _positions(spec, order), legs, self.K, ports)
 
     def of(self, spec: TruckSpec, deadline: Deadline, hint_order: list[int] | None = None) -> Incumbent | None:
         """The truck's incumbent (the better of its own order and `hint_order`), or None."""

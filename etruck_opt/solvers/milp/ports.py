@@ -16,9 +16,13 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import numpy as np
+
+from ..core.windows import start_times
 from .arc_model import Model
 from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, MIN_SOLVE_S, REPLAN_EXTRA_S, REPLAN_SHARE
 from .context import Ctx
+from .incumbent import Incumbents
 from .specs import flexible_spec, sequential_spec
 from .types import PORT_SEP, Settings, TruckSolution, TruckSpec
 
@@ -80,42 +84,91 @@ def blocked_intervals(ctx: Ctx, sols: dict[int, TruckSolution], truck: int, tol:
                 start = tm
             elif cnt < P and start is not None:
                 if tm > start + tol:
-                    blocks.append((start, tm))
+                    if blocks and start - blocks[-1][1] < PORT_SEP:  # a gap too short for any visit
+                        blocks[-1] = (blocks[-1][0], tm)
+                    else:
+                        blocks.append((start, tm))
                 start = None
         if blocks:
             out[c] = blocks
     return out
 
 
+def fits(sol: TruckSolution, blocked: dict) -> bool:
+    """The truck's planned visits keep out of the windows `blocked` (no re-plan needed)."""
+    return all(start_times(np.array(S), np.array(E - S), blocked.get(c, []), False) == S
+               for c, S, E, _ in sol.visits if c in blocked)
+
+
+def dp_around(dp: Incumbents | None, spec: TruckSpec, sol: TruckSolution, blocked: dict) -> TruckSolution | None:
+    """The label DP's re-plan of one truck (its order kept, ALTERNATIVES dominated detours per leg
+    too, then all of them) around `blocked`: the earlier finish of charging in free time only and of
+    also waiting behind trucks already there; None if neither exists or the plan already keeps out
+    of `blocked`."""
+    if dp is None or not blocked or fits(sol, blocked):
+        return None
+    best = None
+    for alternatives in (ALTERNATIVES, len(dp.ctx.charger_nodes)):  # then every single-charger detour
+        for wait_ok in (False, True):
+            new = dp.around(spec, sol, blocked, wait_ok, alternatives)
+            if new is not None and (best is None or new.finish < best.finish - 1e-9):
+                best = new
+        if best is not None:
+            return best
+    return None
+
+
+def milp_around(ctx: Ctx, by_index: dict, t: int, blocked: dict, settings: Settings,
+                deadline: float) -> TruckSolution | None:
+    """The MILP's re-plan of truck t (dominated detours offered) around `blocked`: queue-free, else
+    waiting behind trucks already there; None if neither is found in time."""
+    spec = widen(ctx, by_index[t], None) or by_index[t]
+    by_index[t] = spec
+    for wait_ok in (False, True):
+        seconds = min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)
+        if seconds < MIN_SOLVE_S:
+            return None
+        model = Model(ctx, [with_blocked(spec, blocked, wait_ok)], [], settings)
+        r = model.solve(seconds)
+        if r.has_solution:
+            return model.extract()[0]
+    return None
+
+
 def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, deadline: float,
-                 repaired: set) -> int:
+                    repaired: set, dp: Incumbents | None = None) -> int:
     """Re-plan every charging truck in the order of its first planned charge, around the visits of
-    the trucks already re-planned (no queue; else wait behind trucks already there). Returns the
-    number of trucks re-planned."""
+    the trucks already re-planned, by the label DP (milliseconds a truck); then those the DP could
+    not place, around every other truck, by the MILP while time allows. Returns the number of
+    trucks re-planned."""
     order = sorted((min(S for _, S, _, _ in s.visits), t) for t, s in sols.items() if s.visits)
     fixed: dict[int, TruckSolution] = {t: s for t, s in sols.items() if not s.visits}
-    n = 0
+    n, stuck = 0, []
     for _, t in order:
         if deadline - time.perf_counter() < MIN_SOLVE_S:
             fixed[t] = sols[t]
             continue
-        spec = widen(ctx, by_index[t], None) or by_index[t]
-        by_index[t] = spec
         blocked = blocked_intervals(ctx, fixed, t)
-        if blocked:
-            for wait_ok in (False, True):
-                model = Model(ctx, [with_blocked(spec, blocked, wait_ok)], [], settings)
-                seconds = min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)
-                r = model.solve(max(0.05, seconds))
-                if r.has_solution:
-                    sols[t] = model.extract()[0]
-                    repaired.add(t)
-                    n += 1
-                    break
+        new = dp_around(dp, by_index[t], sols[t], blocked)
+        if new is None and blocked and not fits(sols[t], blocked):
+            if dp is None:
+                new = milp_around(ctx, by_index, t, blocked, settings, deadline)
+            else:
+                stuck.append(t)
+        if new is not None:
+            sols[t] = new
+            repaired.add(t)
+            n += 1
         fixed[t] = sols[t]
+    for t in stuck:  # the trucks after them avoid their old visits: re-plan them around all the others
+        if deadline - time.perf_counter() < MIN_SOLVE_S:
+            break
+        new = milp_around(ctx, by_index, t, blocked_intervals(ctx, sols, t), settings, deadline)
+        if new is not None:
+            sols[t] = new
+            repaired.add(t)
+            n += 1
     return n
-
-
 
 
 def improve_repaired(ctx: Ctx, by_index: dict, sols: dict, comp_res: dict, repaired: set, settings: Settings,
@@ -189,6 +242,8 @@ class PortCoupling:
         self.repairs_at: dict[int, int] = {}
         self.reprioritised = False
         self.slotc: dict[int, dict] = {}
+        self.dp = None if settings.discrete else Incumbents(ctx, mode, settings.seed)  # DP: continuous charges
+        self.heavy = False  # heavy contention: repairs by the DP first (a MILP each would not fit the time)
 
     @property
     def n_pairs(self) -> int:
@@ -215,7 +270,9 @@ class PortCoupling:
             involved = set().union(*(ts for _, ts in conflicts))
             if self.rounds == 1 and len(involved) > 2 * settings.max_exact:
                 # heavy contention: trucks in order of their first charge, each around the fixed ones
-                self.n_repairs += replan_in_order(ctx, self.by_index, self.sols, settings, self.deadline, self.repaired)
+                self.heavy = True
+                self.n_repairs += replan_in_order(ctx, self.by_index, self.sols, settings, self.deadline, self.repaired,
+                                                 self.dp)
                 self.n_solves += len(involved)
                 continue
             self._widen(conflicts)
@@ -314,7 +371,8 @@ class PortCoupling:
             if self.repairs_at[c] > REPAIR_CAP:  # one-by-one repairs cycle: re-plan all in order, once
                 if not self.reprioritised:
                     self.reprioritised = True
-                    self.n_repairs += replan_in_order(ctx, self.by_index, sols, settings, self.deadline, self.repaired)
+                    self.n_repairs += replan_in_order(ctx, self.by_index, sols, settings, self.deadline, self.repaired,
+                                                     self.dp)
                 else:
                     self.given_up.add(c)
                 break
@@ -323,21 +381,21 @@ class PortCoupling:
                 self.given_up.add(c)
 
     def _repair_one(self, starts: dict[int, float]) -> bool:
-        """The latest starter first: queue-free around the others, else waiting; True if one was fixed."""
+        """The latest starter first, re-planned around the others by the MILP (queue-free, else
+        waiting) and the label DP, the DP first under heavy contention; True if one was fixed."""
         for t in sorted(starts, key=lambda t_: -starts[t_]):
             if time.perf_counter() >= self.deadline:
                 break
-            for wait_ok in (False, True):
-                spec_r = with_blocked(self.by_index[t], blocked_intervals(self.ctx, self.sols, t), wait_ok)
-                model = Model(self.ctx, [spec_r], [], self.settings)
-                seconds = self.deadline - time.perf_counter()
-                if seconds < MIN_SOLVE_S:
-                    return False
-                r = model.solve(seconds)
+            blocked = blocked_intervals(self.ctx, self.sols, t)
+            new = dp_around(self.dp, self.by_index[t], self.sols[t], blocked) if self.heavy else None
+            if new is None and self.deadline - time.perf_counter() >= MIN_SOLVE_S:
+                new = milp_around(self.ctx, self.by_index, t, blocked, self.settings, self.deadline)
                 self.n_solves += 1
-                if r.has_solution:
-                    self.sols[t] = model.extract()[0]
-                    self.repaired.add(t)
-                    self.n_repairs += 1
-                    return True
+            if new is None and not self.heavy:
+                new = dp_around(self.dp, self.by_index[t], self.sols[t], blocked)
+            if new is not None:
+                self.sols[t] = new
+                self.repaired.add(t)
+                self.n_repairs += 1
+                return True
         return False

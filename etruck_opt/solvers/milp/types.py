@@ -9,9 +9,9 @@ from typing import NamedTuple
 from ...errors import SolverError
 from ..core.options import Option
 from ..core.pwl import DEFAULT_TOL_FRAC
+from ..core.windows import PORT_SEP  # noqa: F401  (re-exported: the model and the port loop use it)
 
 FULL_DFJ = 8  # flexible trucks with at most this many deliveries get every subtour cut
-PORT_SEP = 1e-4  # h: a re-planned visit before a blocked interval ends this much before it starts
 EPS_KWH = 1e-5  # arrival energies stay this much above b_min (the simulator's check is strict)
 INF = math.inf
 

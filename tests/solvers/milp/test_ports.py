@@ -1,4 +1,5 @@
-"""Port capacity: the intervals in which a charger's ports are all taken."""
+"""Port capacity: the intervals in which a charger's ports are all taken, and the re-plans around them."""
+import pytest
 
 
 def test_blocked_intervals_count_visits_without_charge():
@@ -16,3 +17,88 @@ def test_blocked_intervals_count_visits_without_charge():
     out = blocked_intervals(ctx, sols, 2)
     assert out[0] == [(5.0, 5.0 + PORT_SEP)]  # passing a 1-port charger holds it for an instant
     assert out[1] == [(2.0, 3.0)]  # both ports of charger 1 busy
+
+
+def _queue_at_one_port(n: int = 14):
+    """n trucks from staggered starts (1 h + 0.05 h·i to the charger c) must all charge at the
+    one-port charger c (0.4 h each) on their way to d: a heavy conflict (more than 2·max_exact
+    trucks), re-planned in order; a second station c2 is a 0.5 h detour."""
+    from tests.solvers.milp.builders import instance, linear, network, truck
+
+    starts = [f"s{i}" for i in range(n)]
+    names = starts + ["c", "c2", "d"]
+    N = len(names)
+    t = [[50.0] * N for _ in range(N)]
+    e = [[500.0] * N for _ in range(N)]
+    for a in range(N):
+        t[a][a], e[a][a] = 0.0, 0.0
+    ix = {v: k for k, v in enumerate(names)}
+
+    def edge(u, v, hours, kwh):
+        t[ix[u]][ix[v]] = t[ix[v]][ix[u]] = hours
+        e[ix[u]][ix[v]] = e[ix[v]][ix[u]] = kwh
+
+    for i, s in enumerate(starts):
+        edge(s, "c", 1.0 + 0.05 * i, 60.0)
+        edge(s, "c2", 1.25 + 0.05 * i, 60.0)
+    edge("c", "d", 1.0, 60.0)
+    edge("c2", "d", 1.25, 60.0)
+    edge("c", "c2", 0.25, 5.0)
+    trucks = [truck(f"T{i}", s, ["d"]) for i, s in enumerate(starts)]
+    return instance(network(names, t, e), [linear("c"), linear("c2")], trucks, name="one-port-queue")
+
+
+def test_the_windowed_dp_keeps_out_of_the_windows_and_times_its_plan_as_the_model_does():
+    import numpy as np
+
+    from etruck_opt.solvers.core.deadline import Deadline
+    from etruck_opt.solvers.core.windows import PortWindows, start_times
+    from etruck_opt.solvers.milp.context import Ctx
+    from etruck_opt.solvers.milp.incumbent import Incumbents
+    from etruck_opt.solvers.milp.specs import sequential_spec
+    from etruck_opt.solvers.milp.types import Settings
+    from etruck_opt.solvers.milp.windowed_dp import WindowedDP
+
+    inst = _queue_at_one_port(3)
+    ctx = Ctx(inst, Settings(time_limit=10))
+    spec, _ = sequential_spec(ctx, 0)
+    builder = Incumbents(ctx, None)
+    alone = builder.of(spec, Deadline(5.0)).sol
+    (c, S, E, _), = alone.visits
+    assert ctx.inst.chargers[c].node == "c" and S == 1.0 and E > S
+    free = builder.around(spec, alone, {}, True)
+    assert free.finish == alone.finish  # no windows: the same plan, timed alike
+    for wait_ok, blocked in ((False, {c: [(0.9, 3.0)]}), (True, {c: [(0.9, 3.0)]}), (True, {c: [(1.2, 1.9)]})):
+        new = builder.around(spec, alone, blocked, wait_ok, 2)  # 2: the detour by c2 too
+        assert new is not None
+        for ch in (ch for leg in new.legs for ch in leg.charges):  # every start is one the rule allows
+            assert start_times(np.array(ch.A), np.array(ch.E - ch.S), blocked.get(ch.charger, []), wait_ok) == ch.S
+        dp = WindowedDP(ctx, spec.cap, spec.bmin, 2, True, 2)
+        order = [x.node for x in spec.stops if x.kind == "delivery"]
+        hours, _ = dp.plan(spec.stops[0].node, order, None, spec.b0, 200.0, PortWindows(blocked, wait_ok))
+        assert hours == new.finish  # the DP's hours are the model's
+        assert new.finish > alone.finish
+    waited = builder.around(spec, alone, {c: [(0.5, 1.9)]}, True)
+    assert waited.visits[0][1] == 1.9  # arrived inside the window: charges when it closes
+    assert builder.around(spec, alone, {c: [(0.5, 1.9)]}, False, 2).visits[0][0] != c  # else elsewhere
+
+
+def test_a_heavy_conflict_is_repaired_by_the_dp_alone_and_the_simulator_agrees(monkeypatch):
+    from etruck_opt.solvers import solve_instance
+    from etruck_opt.solvers.milp import ports
+    from tests.solvers.milp.builders import assert_agrees
+
+    def no_milp(*a, **k):
+        raise AssertionError("the MILP re-plan was not needed")
+
+    monkeypatch.setattr(ports, "milp_around", no_milp)
+    inst = _queue_at_one_port(14)
+    plan = solve_instance(inst, "milp", time_limit=30)
+    assert plan.status == "feasible" and not plan.unplanned and len(plan.routes) == 14
+    info = dict(plan.info)
+    assert info["port_repairs"] >= 8
+    m = assert_agrees(inst, plan)
+    used = [s.node for r in plan.routes for s in r.steps if s.kind == "charge"]
+    assert "c2" in used  # some go round the queue
+    # the model's times (the objective) are near what the replay predicts and the simulator does
+    assert plan.objective == pytest.approx(m.total_time_h, rel=0.01)
