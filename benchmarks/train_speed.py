@@ -51,7 +51,7 @@ def training_throughput(source: ScenarioSource, rollouts: int, out: Path, init: 
 
 def inference_latency(source: ScenarioSource, policy: GraphPPOPolicy, episodes: int) -> dict:
     per: list[float] = []
-    build = coll = fwd = 0.0
+    build = actor = torch_s = 0.0
     n = 0
     for s in range(episodes):
         sim = Simulator(source.make(s))
@@ -62,21 +62,23 @@ def inference_latency(source: ScenarioSource, policy: GraphPPOPolicy, episodes: 
             t0 = time.perf_counter()
             a = policy.act(Decision(sim))
             per.append(time.perf_counter() - t0)
-            # the same decision again, timed by part
+            # the same decision again, timed by part: the graph, the policy's numpy actor, and the
+            # torch network's batch + forward (the training path) for comparison
             t1 = time.perf_counter()
             g = gb.build()
             t2 = time.perf_counter()
-            b = collate([g])
+            policy.actor.logits(g)
             t3 = time.perf_counter()
+            b = collate([g])
             with torch.inference_mode():
                 policy.model(b, value=False)
             t4 = time.perf_counter()
-            build, coll, fwd, n = build + t2 - t1, coll + t3 - t2, fwd + t4 - t3, n + 1
+            build, actor, torch_s, n = build + t2 - t1, actor + t3 - t2, torch_s + t4 - t3, n + 1
             sim.step(a)
     per.sort()
     return {"decisions": len(per), "mean_ms": 1e3 * statistics.fmean(per), "p50_ms": 1e3 * per[len(per) // 2],
-            "p95_ms": 1e3 * per[int(0.95 * (len(per) - 1))], "build_ms": 1e3 * build / n, "collate_ms": 1e3 * coll / n,
-            "forward_ms": 1e3 * fwd / n}
+            "p95_ms": 1e3 * per[int(0.95 * (len(per) - 1))], "build_ms": 1e3 * build / n, "actor_ms": 1e3 * actor / n,
+            "torch_ms": 1e3 * torch_s / n}
 
 
 def main() -> None:
@@ -110,8 +112,8 @@ def main() -> None:
         policy, label = GraphPPOPolicy(GraphActorCritic(cfg)), "untrained weights"
     lat = inference_latency(source, policy, args.episodes)
     print(f"inference ({label}, greedy, {lat['decisions']} decisions): {lat['mean_ms']:.3f} ms/decision mean, "
-          f"p50 {lat['p50_ms']:.3f}, p95 {lat['p95_ms']:.3f}  (graph {lat['build_ms']:.3f} + batch "
-          f"{lat['collate_ms']:.3f} + forward {lat['forward_ms']:.3f})   target ≤ 2 ms")
+          f"p50 {lat['p50_ms']:.3f}, p95 {lat['p95_ms']:.3f}  (graph {lat['build_ms']:.3f} + numpy actor "
+          f"{lat['actor_ms']:.3f}; the torch batch + forward would take {lat['torch_ms']:.3f})   target ≤ 2 ms")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
 
 

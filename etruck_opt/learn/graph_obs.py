@@ -455,7 +455,7 @@ class GraphBatch:
     size: int
 
 
-def _fan_in(dst: np.ndarray, n_recv: int) -> tuple[np.ndarray, int]:
+def fan_in(dst: np.ndarray, n_recv: int) -> tuple[np.ndarray, int]:
     """1 / in-degree of each receiver, and k when every receiver has exactly k senders and the edges
     are sorted by receiver (then the network aggregates by a reshape instead of a scatter), else 0."""
     deg = np.bincount(dst, minlength=n_recv)
@@ -482,7 +482,7 @@ def collate(graphs: list[StateGraph]) -> GraphBatch:
         src = np.concatenate([g.edges[r][0] for g in graphs]) + np.repeat(offs[s], ne)
         dst = np.concatenate([g.edges[r][1] for g in graphs]) + np.repeat(offs[d], ne)
         feat = np.clip(np.concatenate([g.edges[r][2] for g in graphs]), -CLIP, CLIP)
-        inv, k = _fan_in(dst, n_tot[d])
+        inv, k = fan_in(dst, n_tot[d])
         edges.append((torch.from_numpy(src), torch.from_numpy(dst), torch.from_numpy(np.ascontiguousarray(feat)),
                       torch.from_numpy(inv), k))
     active = torch.from_numpy(np.fromiter((g.active for g in graphs), dtype=np.int64, count=B) + offs["truck"])
@@ -518,7 +518,7 @@ def _collate_one(g: StateGraph) -> GraphBatch:
     edges = []
     for r, (_, _, d) in enumerate(RELATIONS):
         src, dst, feat = g.edges[r]
-        inv, k = _fan_in(dst, g.x[d].shape[0])
+        inv, k = fan_in(dst, g.x[d].shape[0])
         edges.append((torch.from_numpy(np.asarray(src, dtype=np.int64)),
                       torch.from_numpy(np.asarray(dst, dtype=np.int64)),
                       torch.from_numpy(np.clip(feat, -CLIP, CLIP)), torch.from_numpy(inv), k))

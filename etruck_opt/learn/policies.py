@@ -118,12 +118,12 @@ class GraphPPOPolicy:
     def __init__(self, model: Any, greedy: bool = True, seed: int = 0, path: str | None = None):
         import torch
 
-        from .graph_net import choose
-        from .graph_obs import collate
+        from .numpy_actor import NumpyActor
 
-        self._torch, self._choose, self._collate = torch, choose, collate
+        self._torch = torch
         _one_thread(torch)
         self.model = model.eval()
+        self.actor = NumpyActor(self.model)  # the same logits, without torch's cost per operation
         self.greedy = greedy
         self.seed = seed
         self.path = path
@@ -145,12 +145,9 @@ class GraphPPOPolicy:
 
     def distribution(self, sim: Any) -> dict[int, float]:
         """π(a | s) over the feasible actions of the current decision."""
-        torch = self._torch
         self._bind(sim)
         g = self.builder.build()
-        with torch.inference_mode():
-            logits, _ = self.model(self._collate([g]), value=False)
-        p = torch.softmax(logits[0, :len(g.actions)], dim=0).tolist()
+        p = self._torch.softmax(self._torch.from_numpy(self.actor.logits(g)), dim=0).tolist()
         return dict(zip(g.actions.tolist(), p))
 
     def act(self, decision: Decision) -> int:
@@ -158,10 +155,11 @@ class GraphPPOPolicy:
         g = self.builder.build()
         if len(g.actions) == 1:
             return int(g.actions[0])
-        with self._torch.inference_mode():
-            logits, _ = self.model(self._collate([g]), value=False)
-            slot = int(self._choose(logits, self.greedy, self.gen)[0])
-        return int(g.actions[slot])
+        logits = self.actor.logits(g)
+        if self.greedy:
+            return int(g.actions[int(logits.argmax())])
+        probs = self._torch.softmax(self._torch.from_numpy(logits), dim=0)
+        return int(g.actions[int(self._torch.multinomial(probs, 1, generator=self.gen)[0])])
 
 
 def load_graphppo(path: str | os.PathLike, greedy: bool = True, seed: int = 0) -> GraphPPOPolicy:

@@ -501,14 +501,14 @@ class Model(Builder):
 
     def _blocked(self, spec: TruckSpec, sl: _Slot, M: float) -> None:
         for c, use in sl.usec.items():
-            for a, b in spec.blocked.get(c, ()):
+            for a, b, last in spec.blocked.get(c, ()):
                 beta = self.binary()
                 # before the block, strictly (PORT_SEP): a zero-length visit (passing a charger
                 # without charging still takes a port) must not coincide with its start
                 self.add(sl.E <= a - PORT_SEP + M * (1 - beta) + M * (1 - use))
                 self.add(sl.S >= b - M * beta - M * (1 - use))
                 if spec.wait_ok:  # wait only behind trucks already there (FCFS)
-                    self.add(sl.A >= a - M * beta - M * (1 - use))
+                    self.add(sl.A >= last - M * beta - M * (1 - use))
 
     # ------------------------------------------------------------------ coupling
     def _pairs(self, pairs: list[tuple]) -> None:

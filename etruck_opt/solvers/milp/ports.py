@@ -63,20 +63,22 @@ def slot_chargers(ctx: Ctx, spec: TruckSpec, K: int) -> dict[tuple[int, int, int
 
 
 def blocked_intervals(ctx: Ctx, sols: dict[int, TruckSolution], truck: int, tol: float = 1e-9) -> dict[int, list]:
-    """Per charger, the time intervals in which the other trucks' planned visits hold every port
-    (a visit without charge counts as PORT_SEP long)."""
+    """Per charger, the (open, close, last arrival) hours in which the other trucks' planned visits
+    hold every port (a visit without charge counts as PORT_SEP long); last arrival: the latest
+    arrival at the charger of the trucks that start charging inside (FCFS: who may wait behind)."""
     by_c: dict[int, list] = {}
     for t, s in sols.items():
         if t == truck:
             continue
-        for c, S, E, _ in s.visits:  # passing without charging holds a port for an instant
-            by_c.setdefault(c, []).append((S, max(E, S + PORT_SEP)))
+        arrived = {ch.slot: ch.A for leg in s.legs for ch in leg.charges}
+        for c, S, E, slot in s.visits:  # passing without charging holds a port for an instant
+            by_c.setdefault(c, []).append((S, max(E, S + PORT_SEP), min(arrived.get(slot, S), S)))
     out: dict[int, list] = {}
     for c, ivs in by_c.items():
         P = ctx.ports[c]
         if len(ivs) < P:
             continue
-        ev = sorted([(S, 1) for S, _ in ivs] + [(E, -1) for _, E in ivs], key=lambda r: (r[0], r[1]))
+        ev = sorted([(S, 1) for S, _, _ in ivs] + [(E, -1) for _, E, _ in ivs], key=lambda r: (r[0], r[1]))
         cnt, start, blocks = 0, None, []
         for tm, d in ev:
             cnt += d
@@ -84,20 +86,20 @@ def blocked_intervals(ctx: Ctx, sols: dict[int, TruckSolution], truck: int, tol:
                 start = tm
             elif cnt < P and start is not None:
                 if tm > start + tol:
-                    if blocks and start - blocks[-1][1] < PORT_SEP:  # a gap too short for any visit
-                        blocks[-1] = (blocks[-1][0], tm)
-                    else:
-                        blocks.append((start, tm))
+                    blocks.append((start, tm))
                 start = None
         if blocks:
-            out[c] = blocks
+            starts = sorted((S, A) for S, _, A in ivs)
+            out[c] = [(a, b, max(A for S, A in starts if a - tol <= S < b)) for a, b in blocks]
     return out
 
 
 def fits(sol: TruckSolution, blocked: dict) -> bool:
-    """The truck's planned visits keep out of the windows `blocked` (no re-plan needed)."""
-    return all(start_times(np.array(S), np.array(E - S), blocked.get(c, []), False) == S
-               for c, S, E, _ in sol.visits if c in blocked)
+    """Each planned charge starts where the window rule puts it, from its arrival (on arrival, or
+    when the window it arrived in closes): no re-plan needed. A planned wait that the windows no
+    longer explain does not fit (the simulator would start that charge on arrival)."""
+    return all(start_times(np.array(ch.A), np.array(ch.E - ch.S), blocked.get(ch.charger, []), True) == ch.S
+               for leg in sol.legs for ch in leg.charges)
 
 
 def dp_around(dp: Incumbents | None, spec: TruckSpec, sol: TruckSolution, blocked: dict) -> TruckSolution | None:
@@ -108,7 +110,7 @@ def dp_around(dp: Incumbents | None, spec: TruckSpec, sol: TruckSolution, blocke
     if dp is None or not blocked or fits(sol, blocked):
         return None
     best = None
-    for alternatives in (ALTERNATIVES, len(dp.ctx.charger_nodes)):  # then every single-charger detour
+    for alternatives in sorted({ALTERNATIVES, len(dp.ctx.charger_nodes)}):  # then every single-charger detour
         for wait_ok in (False, True):
             new = dp.around(spec, sol, blocked, wait_ok, alternatives)
             if new is not None and (best is None or new.finish < best.finish - 1e-9):
@@ -118,14 +120,18 @@ def dp_around(dp: Incumbents | None, spec: TruckSpec, sol: TruckSolution, blocke
     return None
 
 
-def milp_around(ctx: Ctx, by_index: dict, t: int, blocked: dict, settings: Settings,
-                deadline: float) -> TruckSolution | None:
-    """The MILP's re-plan of truck t (dominated detours offered) around `blocked`: queue-free, else
-    waiting behind trucks already there; None if neither is found in time."""
-    spec = widen(ctx, by_index[t], None) or by_index[t]
-    by_index[t] = spec
+def milp_around(ctx: Ctx, by_index: dict, t: int, blocked: dict, settings: Settings, deadline: float,
+                share: bool = True, wider: bool = True) -> TruckSolution | None:
+    """The MILP's re-plan of truck t around `blocked`: queue-free, else waiting behind trucks already
+    there; None if neither is found in time. `wider`: dominated detours offered first; `share`:
+    each solve capped at REPLAN_SHARE of the limit (+ REPLAN_EXTRA_S), else all the time left."""
+    if wider:
+        by_index[t] = widen(ctx, by_index[t], None) or by_index[t]
+    spec = by_index[t]
     for wait_ok in (False, True):
-        seconds = min(deadline - time.perf_counter(), REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)
+        seconds = deadline - time.perf_counter()
+        if share:
+            seconds = min(seconds, REPLAN_SHARE * settings.time_limit + REPLAN_EXTRA_S)
         if seconds < MIN_SOLVE_S:
             return None
         model = Model(ctx, [with_blocked(spec, blocked, wait_ok)], [], settings)
@@ -389,7 +395,9 @@ class PortCoupling:
             blocked = blocked_intervals(self.ctx, self.sols, t)
             new = dp_around(self.dp, self.by_index[t], self.sols[t], blocked) if self.heavy else None
             if new is None and self.deadline - time.perf_counter() >= MIN_SOLVE_S:
-                new = milp_around(self.ctx, self.by_index, t, blocked, self.settings, self.deadline)
+                # as before the DP: all the time left, the truck's own options (widened by _widen)
+                new = milp_around(self.ctx, self.by_index, t, blocked, self.settings, self.deadline,
+                                  share=False, wider=False)
                 self.n_solves += 1
             if new is None and not self.heavy:
                 new = dp_around(self.dp, self.by_index[t], self.sols[t], blocked)

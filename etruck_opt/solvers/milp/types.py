@@ -43,7 +43,8 @@ class TruckSpec:
     max_finish: float | None = None
     horizon: float = 200.0
     start_charger: int = -1  # re-planning: the truck holds a port at its start and may charge first
-    blocked: dict[int, list[tuple[float, float]]] = field(default_factory=dict)  # charger → no free port
+    blocked: dict[int, list[tuple[float, float, float]]] = field(default_factory=dict)  # charger → no free
+    # port in (open, close), the last truck that starts charging inside having arrived at `last`
     wait_ok: bool = False  # with `blocked`: may wait for a port (else charge only in free windows)
     empty: bool = False  # nothing to do
     k_min_tour: int | None = None  # cache of cuts.min_charges_tour (flexible, > FULL_DFJ deliveries)

@@ -84,6 +84,8 @@ class WindowedDP:
                 parts.append((np.minimum(cap, a_lev - o.e[m]), np.minimum(cap, a_nom - o.e_nom[m]),
                               t_at + o.t[m] + service, np.full(len(parent), oi), parent,
                               none if j1 is None else j1, none if j2 is None else j2))
+            if not parts:  # no way to drive this leg
+                return INF, []
             cols = [np.concatenate(c) for c in zip(*parts)]
             nl, nn, nc = cols[0], cols[1], cols[2]
             sel = np.flatnonzero((nl >= req) & np.isfinite(nc) & (nc <= limit) & (cols[4] >= 0))

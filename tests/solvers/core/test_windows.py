@@ -5,7 +5,7 @@ import numpy as np
 
 from etruck_opt.solvers.core.windows import PORT_SEP, start_times
 
-W = [(2.0, 3.0), (3.5, 5.0)]
+W = [(2.0, 3.0, 2.0), (3.5, 5.0, 3.5)]  # (open, close, last arrival of the trucks charging in it)
 
 
 def one(arrive, dur, wait_ok, windows=W):
@@ -37,3 +37,13 @@ def test_arrays_broadcast_label_by_target():
     S = start_times(np.array([[0.0], [2.5]]), np.array([[0.4, 2.5]]), W, True)
     assert S.shape == (2, 2)
     assert S[0, 0] == 0.0 and math.isnan(S[0, 1]) and S[1, 0] == 3.0 and math.isnan(S[1, 1])
+
+
+def test_a_truck_waits_through_a_window_only_behind_every_truck_that_charges_in_it():
+    assert math.isnan(one(2.5, 0.1, True, [(2.0, 3.0, 2.6)]))  # one charging there came after it
+    assert one(2.7, 0.1, True, [(2.0, 3.0, 2.6)]) == 3.0
+    # back-to-back charges of trucks that queued before it: it waits through both
+    queue = [(1.0, 1.4, 1.0), (1.4, 1.8, 1.05)]
+    assert one(1.1, 0.4, True, queue) == 1.8
+    # the second charge's truck came after it: FCFS would serve it first, so no start is allowed
+    assert math.isnan(one(1.5, 0.5, True, [(1.0, 2.0, 1.0), (2.0, 3.0, 1.8)]))

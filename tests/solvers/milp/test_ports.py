@@ -15,8 +15,8 @@ def test_blocked_intervals_count_visits_without_charge():
 
     sols = {0: sol(0, (0, 5.0, 5.0), (1, 1.0, 3.0)), 1: sol(1, (1, 2.0, 4.0)), 2: sol(2)}
     out = blocked_intervals(ctx, sols, 2)
-    assert out[0] == [(5.0, 5.0 + PORT_SEP)]  # passing a 1-port charger holds it for an instant
-    assert out[1] == [(2.0, 3.0)]  # both ports of charger 1 busy
+    assert out[0] == [(5.0, 5.0 + PORT_SEP, 5.0)]  # passing a 1-port charger holds it for an instant
+    assert out[1] == [(2.0, 3.0, 2.0)]  # both ports of charger 1 busy; the last to start came at 2.0
 
 
 def _queue_at_one_port(n: int = 14):
@@ -68,7 +68,8 @@ def test_the_windowed_dp_keeps_out_of_the_windows_and_times_its_plan_as_the_mode
     assert ctx.inst.chargers[c].node == "c" and S == 1.0 and E > S
     free = builder.around(spec, alone, {}, True)
     assert free.finish == alone.finish  # no windows: the same plan, timed alike
-    for wait_ok, blocked in ((False, {c: [(0.9, 3.0)]}), (True, {c: [(0.9, 3.0)]}), (True, {c: [(1.2, 1.9)]})):
+    cases = ((False, {c: [(0.9, 3.0, 0.9)]}), (True, {c: [(0.9, 3.0, 0.9)]}), (True, {c: [(1.2, 1.9, 1.2)]}))
+    for wait_ok, blocked in cases:
         new = builder.around(spec, alone, blocked, wait_ok, 2)  # 2: the detour by c2 too
         assert new is not None
         for ch in (ch for leg in new.legs for ch in leg.charges):  # every start is one the rule allows
@@ -78,9 +79,9 @@ def test_the_windowed_dp_keeps_out_of_the_windows_and_times_its_plan_as_the_mode
         hours, _ = dp.plan(spec.stops[0].node, order, None, spec.b0, 200.0, PortWindows(blocked, wait_ok))
         assert hours == new.finish  # the DP's hours are the model's
         assert new.finish > alone.finish
-    waited = builder.around(spec, alone, {c: [(0.5, 1.9)]}, True)
+    waited = builder.around(spec, alone, {c: [(0.5, 1.9, 0.5)]}, True)
     assert waited.visits[0][1] == 1.9  # arrived inside the window: charges when it closes
-    assert builder.around(spec, alone, {c: [(0.5, 1.9)]}, False, 2).visits[0][0] != c  # else elsewhere
+    assert builder.around(spec, alone, {c: [(0.5, 1.9, 0.5)]}, False, 2).visits[0][0] != c  # else elsewhere
 
 
 def test_a_heavy_conflict_is_repaired_by_the_dp_alone_and_the_simulator_agrees(monkeypatch):
