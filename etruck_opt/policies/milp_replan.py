@@ -84,8 +84,9 @@ class MilpReplan:
         return out
 
     def _blocked(self, sim: Any, me: int) -> dict[int, list]:
-        """Charger → intervals with no free port: now until a port frees (occupancy, queues), and
-        where the other trucks' latest plans hold every port (their charging reservations)."""
+        """Charger → (open, close, open) intervals with no free port: now until a port frees
+        (occupancy, queues), and where the other trucks' latest plans hold every port (their
+        charging reservations); the truck may wait behind one when it arrives after it opens."""
         t = sim.t
         free = self._port_free_times(sim, me)
         ivs: dict[int, list] = {}
@@ -112,12 +113,12 @@ class MilpReplan:
                     start = tm
                 elif cnt < P and start is not None:
                     if tm > start + 1e-9:
-                        blocks.append((start, tm))
+                        blocks.append((start, tm, start))  # may wait behind it when arriving after it opens
                     start = None
             if blocks:
                 out[c] = blocks
         for c, f in free.items():
-            out.setdefault(c, []).append((t - 1.0, f))
+            out.setdefault(c, []).append((t - 1.0, f, t - 1.0))
         return out
 
     # ------------------------------------------------------------------ act
