@@ -103,3 +103,23 @@ def test_a_heavy_conflict_is_repaired_by_the_dp_alone_and_the_simulator_agrees(m
     assert "c2" in used  # some go round the queue
     # the model's times (the objective) are near what the replay predicts and the simulator does
     assert plan.objective == pytest.approx(m.total_time_h, rel=0.01)
+
+
+def test_a_window_records_the_last_arrival_of_the_trucks_that_charge_in_it():
+    from types import SimpleNamespace
+
+    from etruck_opt.solvers.core.options import Option
+    from etruck_opt.solvers.milp.ports import blocked_intervals
+    from etruck_opt.solvers.milp.types import ChargeVisit, Leg, PortVisit, TruckSolution
+
+    ctx = SimpleNamespace(ports=[1])
+
+    def sol(t, A, S, E):  # one charge at charger 0: arrived at A, charging from S to E
+        slot = (t, 0, 1)
+        ch = ChargeVisit(0, 50.0, None, S - A, A, S, E, slot)
+        leg = Leg(0, 1, Option((0,), (1.0, 1.0), (1.0, 1.0)), (ch,))
+        return TruckSolution(t, (leg,), (PortVisit(0, S, E, slot),), E)
+
+    # T0 charges 1.0–1.4 on arrival; T1 arrived at 1.05 and waits for it (1.4–1.8)
+    sols = {0: sol(0, 1.0, 1.0, 1.4), 1: sol(1, 1.05, 1.4, 1.8)}
+    assert blocked_intervals(ctx, sols, 2)[0] == [(1.0, 1.4, 1.0), (1.4, 1.8, 1.05)]
