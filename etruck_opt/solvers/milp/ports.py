@@ -145,8 +145,8 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
                     repaired: set, dp: Incumbents | None = None) -> int:
     """Re-plan every charging truck in the order of its first planned charge, around the visits of
     the trucks already re-planned, by the label DP (milliseconds a truck); then those the DP could
-    not place, around every other truck, by the MILP while time allows. Returns the number of
-    trucks re-planned."""
+    not place, around every other truck, by the DP again and else the MILP while time allows.
+    Returns the number of trucks re-planned."""
     order = sorted((min(S for _, S, _, _ in s.visits), t) for t, s in sols.items() if s.visits)
     fixed: dict[int, TruckSolution] = {t: s for t, s in sols.items() if not s.visits}
     n, stuck = 0, []
@@ -169,7 +169,9 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
     for t in stuck:  # the trucks after them avoid their old visits: re-plan them around all the others
         if deadline - time.perf_counter() < MIN_SOLVE_S:
             break
-        new = milp_around(ctx, by_index, t, blocked_intervals(ctx, sols, t), settings, deadline)
+        blocked = blocked_intervals(ctx, sols, t)
+        new = dp_around(dp, by_index[t], sols[t], blocked) or milp_around(ctx, by_index, t, blocked, settings,
+                                                                          deadline)
         if new is not None:
             sols[t] = new
             repaired.add(t)
