@@ -111,7 +111,8 @@ def _one_thread(torch: Any) -> None:
 # ------------------------------------------------------------------------------------ GraphPPO
 
 class GraphPPOPolicy:
-    """The GraphPPO actor: greedy (argmax) or sampling over the feasible actions only."""
+    """The GraphPPO actor: greedy (argmax) or sampling over the feasible actions only; its logits
+    come from a numpy copy of the model's actor weights, taken when the policy is built."""
 
     name = "graphppo"
 
