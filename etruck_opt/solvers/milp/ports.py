@@ -105,9 +105,8 @@ def fits(sol: TruckSolution, blocked: dict) -> bool:
 def dp_around(dp: Incumbents | None, spec: TruckSpec, sol: TruckSolution, blocked: dict) -> TruckSolution | None:
     """The label DP's re-plan of one truck (its order kept, ALTERNATIVES dominated detours per leg
     too, then all of them) around `blocked`: the earlier finish of charging in free time only and of
-    also waiting behind trucks already there; None if neither exists or the plan already keeps out
-    of `blocked`."""
-    if dp is None or not blocked or fits(sol, blocked):
+    also waiting behind trucks already there; None if neither exists (the caller checks `fits`)."""
+    if dp is None or not blocked:
         return None
     best = None
     for alternatives in sorted({ALTERNATIVES, len(dp.ctx.charger_nodes)}):  # then every single-charger detour
@@ -155,12 +154,14 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
             fixed[t] = sols[t]
             continue
         blocked = blocked_intervals(ctx, fixed, t)
-        new = dp_around(dp, by_index[t], sols[t], blocked)
-        if new is None and blocked and not fits(sols[t], blocked):
-            if dp is None:
-                new = milp_around(ctx, by_index, t, blocked, settings, deadline)
-            else:
-                stuck.append(t)
+        new = None
+        if blocked and not fits(sols[t], blocked):
+            new = dp_around(dp, by_index[t], sols[t], blocked)
+            if new is None:
+                if dp is None:
+                    new = milp_around(ctx, by_index, t, blocked, settings, deadline)
+                else:
+                    stuck.append(t)
         if new is not None:
             sols[t] = new
             repaired.add(t)
@@ -170,6 +171,8 @@ def replan_in_order(ctx: Ctx, by_index: dict, sols: dict, settings: Settings, de
         if deadline - time.perf_counter() < MIN_SOLVE_S:
             break
         blocked = blocked_intervals(ctx, sols, t)
+        if not blocked or fits(sols[t], blocked):
+            continue  # the others moved: its plan fits now
         new = dp_around(dp, by_index[t], sols[t], blocked) or milp_around(ctx, by_index, t, blocked, settings,
                                                                           deadline)
         if new is not None:
