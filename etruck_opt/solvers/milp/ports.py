@@ -94,12 +94,13 @@ def blocked_intervals(ctx: Ctx, sols: dict[int, TruckSolution], truck: int, tol:
     return out
 
 
-def fits(sol: TruckSolution, blocked: dict) -> bool:
+def fits(sol: TruckSolution, blocked: dict, tol: float = 1e-6) -> bool:
     """Each planned charge starts where the window rule puts it, from its arrival (on arrival, or
-    when the window it arrived in closes): no re-plan needed. A planned wait that the windows no
-    longer explain does not fit (the simulator would start that charge on arrival)."""
-    return all(start_times(np.array(ch.A), np.array(ch.E - ch.S), blocked.get(ch.charger, []), True) == ch.S
-               for leg in sol.legs for ch in leg.charges)
+    when the window it arrived in closes), within `tol` hours (a MILP's times carry the solver's
+    tolerances): no re-plan needed. A planned wait that the windows no longer explain does not fit
+    (the simulator would start that charge on arrival)."""
+    return all(abs(float(start_times(np.array(ch.A), np.array(ch.E - ch.S), blocked.get(ch.charger, []), True))
+                   - ch.S) <= tol for leg in sol.legs for ch in leg.charges)  # NaN: no start allowed, never fits
 
 
 def dp_around(dp: Incumbents | None, spec: TruckSpec, sol: TruckSolution, blocked: dict) -> TruckSolution | None:

@@ -123,3 +123,10 @@ def test_a_window_records_the_last_arrival_of_the_trucks_that_charge_in_it():
     # T0 charges 1.0–1.4 on arrival; T1 arrived at 1.05 and waits for it (1.4–1.8)
     sols = {0: sol(0, 1.0, 1.0, 1.4), 1: sol(1, 1.05, 1.4, 1.8)}
     assert blocked_intervals(ctx, sols, 2)[0] == [(1.0, 1.4, 1.0), (1.4, 1.8, 1.05)]
+    # T1's wait is explained by T0's window (within a solver's tolerance), a longer one is not
+    from etruck_opt.solvers.milp.ports import fits
+
+    around_t0 = blocked_intervals(ctx, {0: sols[0]}, 1)
+    assert fits(sols[1], around_t0) and fits(sol(1, 1.05, 1.4 + 1e-9, 1.8), around_t0)
+    assert not fits(sol(1, 1.05, 1.45, 1.85), around_t0)
+    assert not fits(sol(1, 0.9, 1.4, 1.8), around_t0)  # it arrived first: it may not wait behind T0
