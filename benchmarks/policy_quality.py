@@ -12,9 +12,10 @@ Ratio = policy total time / MILP total time, per scenario (columns: mean, median
 scenarios); a policy meets the time target when the mean ratio over the scenarios it completed (a
 failed truck drives less, which would flatter the ratio) is at most the target.
 
-With --diagnose, one more expert runs: the MILP plan followed inside the discrete action set
+With --diagnose, two more experts run: the MILP plan followed inside the discrete action set
 (`ActionSetMilp`: charges rounded up to the listed durations, drives to unoffered nodes replaced by
-an offered one), and per-method decision counts are printed.
+an offered one), and the same with the charge-to-need candidates on the menu (`need_charges=4`, the
+menu of GraphPPO checkpoints trained with them); per-method decision counts are printed.
 
     python benchmarks/policy_quality.py [--settings 10T3S,1T20S] [--scenarios 10] [--seed 50000000]
         [--policies SPEC,...] [--milp-time-limit 60] [--diagnose] [--network DIR]
@@ -47,8 +48,9 @@ class ActionSetMilp:
 
     name = "milp-actionset"
 
-    def __init__(self, time_limit: float = 60.0):
+    def __init__(self, time_limit: float = 60.0, need_charges: int = 0):
         self.time_limit = float(time_limit)
+        self.need_charges = int(need_charges)
         self.follower: Any = None
 
     def reset(self, sim: Any, seed: int) -> None:
@@ -56,7 +58,7 @@ class ActionSetMilp:
         from etruck_opt.learn.imitation import ActionSetFollower, plan_scenario
 
         plan = plan_scenario(sim.instance, {"time_limit": self.time_limit, "seed": int(seed)})
-        self.follower = ActionSetFollower(plan)
+        self.follower = ActionSetFollower(plan, self.need_charges)
         self.follower.reset(sim, seed)
 
     def act(self, decision: Any) -> int:
@@ -161,7 +163,8 @@ def short(spec: str) -> str:
     if arg.endswith(".pt"):
         return Path(arg).stem
     if name.endswith(".py"):
-        return arg.split(":")[0]
+        cls, _, opts = arg.partition(":")
+        return cls + ("+need" if "need_charges=" in opts else "")
     return spec
 
 
@@ -198,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         learned = [p.strip() for p in args.policies.split(",") if p.strip()] or learned_specs(setting, net_name)
         extra = []
         if args.diagnose:
-            extra = [f"{Path(__file__).resolve()}:ActionSetMilp:time_limit={args.milp_time_limit:g}"]
+            spec = f"{Path(__file__).resolve()}:ActionSetMilp:time_limit={args.milp_time_limit:g}"
+            extra = [spec, f"{spec},need_charges=4"]
         df = evaluate([name], [milp, *extra, *learned], scenarios=args.scenarios, seed=args.seed,
                       network=args.network, workers=args.workers, progress=False)
         base = df[df.method == milp].set_index("scenario")["total_time_h"]

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
 
 # NetConfig's defaults (learn/graph_net.py imports torch, the parser must not); a test keeps them equal
-NET_DEFAULTS = {"hidden": 48, "layers": 2}
+NET_DEFAULTS = {"hidden": 48, "layers": 2, "need_charges": 0}
 
 
 def register(sub) -> None:
@@ -65,6 +65,9 @@ def register(sub) -> None:
                    help="per-truck decision chains or the paper's fleet reward")
     g.add_argument("--hidden", type=positive_int, default=NET_DEFAULTS["hidden"], help="node embedding size")
     g.add_argument("--layers", type=positive_int, default=NET_DEFAULTS["layers"], help="message-passing layers")
+    g.add_argument("--need-charges", type=nonneg_int, default=NET_DEFAULTS["need_charges"],
+                   help="charge-to-need candidates (enough for the next 1..K deliveries and for the whole route) "
+                        "beside the listed durations; 0: the paper's menu")
     g.add_argument("--eval-every", type=positive_int, default=c.eval_every,
                    help="steps between validations / checkpoints")
     g.add_argument("--eval-scenarios", type=nonneg_int, default=c.eval_scenarios,
@@ -120,7 +123,8 @@ def _train_graphppo(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluat
                 "eval_every": args.eval_every, "eval_scenarios": args.eval_scenarios}
         cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
         net = NetConfig()
-        net = replace(net, **{k: v for k, v in {"hidden": args.hidden, "layers": args.layers}.items() if v is not None})
+        net = replace(net, **{k: v for k, v in {"hidden": args.hidden, "layers": args.layers,
+                                   "need_charges": args.need_charges}.items() if v is not None})
         tr = GraphPPOTrainer(source, args.seed, cfg, net, out, args.log, args.quiet, threads=args.threads)
     tr.train(args.steps)
     model_state = {k: v.clone() for k, v in tr.model.state_dict().items()}

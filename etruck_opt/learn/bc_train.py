@@ -21,6 +21,7 @@ from typing import Callable
 
 import torch
 
+from ..plan import Plan
 from ..scenarios import ScenarioSource, Setting
 from ..sim.metrics import card_summary
 from .checkpoint import save_checkpoint
@@ -28,7 +29,7 @@ from .config import PPOConfig
 from .graph_net import NetConfig
 from .graph_obs import GRAPH_LAYOUT
 from .graphppo import TRAIN_SEED_BASE, VALID_SEED_BASE, GraphPPOTrainer, evaluate_model
-from .imitation import BCConfig, Demonstrations, behaviour_clone, collect_demonstrations, new_model
+from .imitation import BCConfig, Demonstrations, behaviour_clone, collect_demonstrations, new_model, plan_scenario
 
 
 @dataclass(frozen=True)
@@ -66,9 +67,39 @@ def _better(m: dict, best: dict | None) -> bool:
     return (m["success_pct"], -m["total_time_h"]) > (best["success_pct"], -best["total_time_h"])
 
 
+def _plan_one(job: tuple[str, str, int, float, str | None]) -> tuple[int, Plan]:
+    """Plan training seed `seed` (a worker process); with a cache folder, read or write its plan."""
+    network, setting, seed, limit, cache = job
+    path = Path(cache) / f"{setting}-{seed}.json" if cache else None
+    if path is not None and path.exists():
+        return seed, Plan.load(path)
+    plan = plan_scenario(ScenarioSource(network, [Setting.parse(setting)]).make(seed), {"time_limit": limit})
+    if path is not None:
+        plan.save(path)
+    return seed, plan
+
+
+def plan_training_seeds(recipe: BCRecipe, workers: int = 1, cache: str | os.PathLike | None = None) -> dict[int, Plan]:
+    """The expert's plans of the recipe's training seeds, planned by `workers` processes; a cache
+    folder keeps them (by setting and seed, so only a recipe with the same planner may share it)."""
+    seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
+    if cache is not None:
+        Path(cache).mkdir(parents=True, exist_ok=True)
+    jobs = [(recipe.network, recipe.setting, s, recipe.planner_time_limit_s, str(cache) if cache else None)
+            for s in seeds]
+    if workers <= 1:
+        return dict(map(_plan_one, jobs))
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(workers) as pool:
+        return dict(pool.imap_unordered(_plan_one, jobs))
+
+
 def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
-             log: Callable[[str], None] | None = None) -> tuple[BCResult, ScenarioSource]:
-    """Collect (unless `demos` is given), clone, validate per epoch; the best epoch's weights."""
+             log: Callable[[str], None] | None = None,
+             plans: dict[int, Plan] | None = None) -> tuple[BCResult, ScenarioSource]:
+    """Collect (unless `demos` is given; planning the seeds not in `plans`), clone, validate per
+    epoch; the best epoch's weights."""
     t0 = time.perf_counter()
     torch.manual_seed(recipe.seed)
     source = ScenarioSource(recipe.network, [Setting.parse(recipe.setting)])
@@ -79,10 +110,12 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
     if demos is None:
         seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
         planner = {"time_limit": recipe.planner_time_limit_s}
-        plans: dict = {}
-        demos = collect_demonstrations(make, seeds, planner, plans=plans)
+        plans = dict(plans or {})
+        k = recipe.net.need_charges
+        demos = collect_demonstrations(make, seeds, planner, plans=plans, need_charges=k)
         for _ in range(recipe.noisy_passes):
-            demos.extend(collect_demonstrations(make, seeds, planner, plans=plans, charge_noise=recipe.charge_noise))
+            demos.extend(collect_demonstrations(make, seeds, planner, plans=plans, charge_noise=recipe.charge_noise,
+                                                need_charges=k))
     train, val = demos.split(recipe.holdout, seed=recipe.seed)
     model = new_model(recipe.seed, recipe.net)
     opt = torch.optim.Adam(model.parameters(), lr=recipe.bc.lr, weight_decay=recipe.bc.weight_decay)
@@ -148,12 +181,12 @@ FINETUNE = PPOConfig(n_envs=32, n_steps=64, lr=1e-4, ent_coef=0.001, eval_every=
 
 
 def finetune_ppo(state: dict, source: ScenarioSource, out: str | os.PathLike, warmup_steps: int, total_steps: int,
-                 cfg: PPOConfig = FINETUNE, seed: int = 1) -> GraphPPOTrainer:
+                 cfg: PPOConfig = FINETUNE, seed: int = 1, net: NetConfig | None = None) -> GraphPPOTrainer:
     """PPO on the paper's reward from behaviour-cloned weights `state`: the critic alone learns for
     `warmup_steps` (the actor frozen, so that an untrained critic's advantages cannot undo the
     cloning), then everything up to `total_steps`. The BC weights are the first "best" (validated
     before any update); the trainer's checkpoint at `out` keeps the best validated weights."""
-    tr = GraphPPOTrainer(source, seed=seed, cfg=cfg, out=out, quiet=True)
+    tr = GraphPPOTrainer(source, seed=seed, cfg=cfg, net=net, out=out, quiet=True)
     tr.model.load_state_dict(state)
     tr.state.best_score = tr.validate()["score"]
     tr.best_model = {k: v.clone() for k, v in tr.model.state_dict().items()}
@@ -172,3 +205,67 @@ def _recipe_dict(recipe: BCRecipe) -> dict:
     d["bc"] = asdict(recipe.bc)
     d["net"] = recipe.net.to_dict()
     return d
+
+
+def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_steps: int, warmup_steps: int = 8192,
+                          workers: int = 1, plan_cache: str | os.PathLike | None = None, test_scenarios: int = 100,
+                          log: Callable[[str], None] | None = None) -> dict:
+    """The whole recipe of a shipped imitation checkpoint: plan the training seeds, clone, PPO
+    fine-tuning, held-out evaluation; writes the trainer checkpoint at `out` and returns its card."""
+    from .held_out import evaluate_held_out
+
+    t0 = time.perf_counter()
+    plans = plan_training_seeds(recipe, workers, plan_cache)
+    collect_s = time.perf_counter() - t0
+    result, source = train_bc(recipe, log=log, plans=plans)
+    tr = finetune_ppo(result.state, source, out, warmup_steps, finetune_steps, net=recipe.net)
+    wall = time.perf_counter() - t0
+    card_extra = {
+        "wall_time_s": round(wall, 1),
+        "training": "behaviour cloning of the port-aware MILP followed inside the action set (etruck_opt.learn."
+                    "imitation, bc_train), then PPO fine-tuning on the paper's reward (critic warm-up with the "
+                    f"actor frozen for the first {warmup_steps} steps)",
+        "bc_stage": {**_recipe_dict(recipe), "samples": result.samples, "best_epoch": result.best_epoch,
+                     "expert_decisions": result.decisions, "plan_workers": workers,
+                     "collect_wall_s": round(collect_s, 1), "bc_wall_s": round(result.wall_s, 1)},
+        "ppo_stage_wall_s": round(tr.state.wall_s, 1),
+    }
+    if test_scenarios > 0:
+        card_extra["evaluation"] = evaluate_held_out("graphppo", tr.model, source, test_scenarios).to_dict()
+    tr.save(card_extra)
+    return tr.card(card_extra)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m etruck_opt.learn.bc_train`: train an imitation checkpoint by `imitate_then_finetune`."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=imitate_then_finetune.__doc__.splitlines()[0])
+    ap.add_argument("--setting", default="10T3S")
+    ap.add_argument("--network", required=True)
+    ap.add_argument("--scenarios", type=int, default=BCRecipe.train_scenarios, help="training scenarios planned")
+    ap.add_argument("--planner-time-limit", type=float, default=BCRecipe.planner_time_limit_s)
+    ap.add_argument("--epochs", type=int, default=25)
+    ap.add_argument("--minibatch", type=int, default=64)
+    ap.add_argument("--need-charges", type=int, default=0, help="charge-to-need candidates on the menu (0: none)")
+    ap.add_argument("--finetune-steps", type=int, default=0)
+    ap.add_argument("--warmup-steps", type=int, default=8192)
+    ap.add_argument("--workers", type=int, default=1, help="planning processes")
+    ap.add_argument("--plan-cache", help="folder keeping the expert's plans between runs")
+    ap.add_argument("--test-scenarios", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("-o", "--output", required=True)
+    a = ap.parse_args(argv)
+    recipe = BCRecipe(setting=a.setting, network=a.network, train_scenarios=a.scenarios,
+                      planner_time_limit_s=a.planner_time_limit, seed=a.seed,
+                      bc=BCConfig(epochs=a.epochs, minibatch=a.minibatch, seed=a.seed),
+                      net=NetConfig(need_charges=a.need_charges))
+    card = imitate_then_finetune(recipe, a.output, a.finetune_steps, a.warmup_steps, a.workers, a.plan_cache,
+                                 a.test_scenarios, log=lambda line: print(line, flush=True))
+    print(json.dumps({k: card[k] for k in ("file", "steps", "wall_time_s")}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -61,6 +61,7 @@ class NetConfig:
     layers: int = 2
     action_layers: int = 2
     critic_hidden: int = 256
+    need_charges: int = 0   # charge-to-need candidates on the action menu (`charge_menu`); 0 = the paper's
 
     def to_dict(self) -> dict:
         """The sizes as a plain dict (stored in checkpoints)."""

@@ -17,7 +17,9 @@ Restricting charger edges to the nearest stations keeps the edge count linear in
 
 Action graph: one node per feasible action with [type one-hot, est. energy after, est. duration,
 charge hours, reserve toward the next goal], plus a pointer to the state-graph node it targets
-(the station driven to or charged at, the delivery or depot driven to).
+(the station driven to or charged at, the delivery or depot driven to). With `need_charges` = k > 0
+the charge-to-need candidates of `charge_menu` follow the simulator's actions as more charge nodes
+(ids space.n + j, hours in `need_h`); k = 0 is the paper's menu.
 
 `collate(graphs)` stacks many graphs into one `GraphBatch` of torch tensors (one forward per PPO
 step for all environments); node indices are offset per graph, actions padded per graph.
@@ -31,6 +33,7 @@ import numpy as np
 import torch
 
 from ..sim.engine import CHARGING, DONE, FAILED, PENDING, ROUTING, UNLOADING, WAITING, Simulator
+from .charge_menu import need_charges
 
 NODE_TYPES = ("truck", "delivery", "charger")
 # (name, sender type, receiver type)
@@ -80,10 +83,10 @@ for _s, _c in ((PENDING, 0), (ROUTING, 1), (WAITING, 2), (CHARGING, 3), (UNLOADI
 class StateGraph:
     """One decision's state graph + action graph, as small numpy arrays."""
 
-    __slots__ = ("x", "edges", "active", "glob", "actions", "a_feat", "a_type", "a_idx")
+    __slots__ = ("x", "edges", "active", "glob", "actions", "a_feat", "a_type", "a_idx", "need_h")
 
     def __init__(self, x: dict, edges: list, active: int, glob: np.ndarray, actions: np.ndarray,
-                 a_feat: np.ndarray, a_type: np.ndarray, a_idx: np.ndarray):
+                 a_feat: np.ndarray, a_type: np.ndarray, a_idx: np.ndarray, need_h: tuple[float, ...] = ()):
         self.x = x            # {node type: float32 [n, F]}
         self.edges = edges    # per relation (src int64 [E], dst int64 [E], feat float32 [E, 4])
         self.active = active  # index of the active truck among the truck nodes
@@ -92,6 +95,7 @@ class StateGraph:
         self.a_feat = a_feat  # float32 [A, ACTION_FEATURES]
         self.a_type = a_type  # int64 [A]: 0 no target node, 1 delivery node, 2 charger node
         self.a_idx = a_idx    # int64 [A]: index among the nodes of that type
+        self.need_h = need_h  # hours of the charge-to-need candidates (action ids space.n + j)
 
     def n(self, kind: str) -> int:
         """Number of nodes of type `kind`."""
@@ -109,7 +113,7 @@ class StateGraph:
             m = self.a_type == code
             a_idx[m] = inv[t][self.a_idx[m]]
         return StateGraph(x, edges, int(inv["truck"][self.active]), self.glob, self.actions, self.a_feat,
-                          self.a_type, a_idx)
+                          self.a_type, a_idx, self.need_h)
 
 
 class _Static:
@@ -157,8 +161,9 @@ def _static(sim: Simulator) -> _Static:
 class GraphBuilder:
     """Builds the StateGraph of the current decision of one simulator (numpy, no pairwise loops)."""
 
-    def __init__(self, sim: Simulator):
+    def __init__(self, sim: Simulator, need_charges: int = 0):
         self.sim = sim
+        self.need_charges = need_charges
         self.st = _static(sim)
         inst = sim.instance
         self.cap = np.asarray(sim.cap, dtype=np.float64)
@@ -324,9 +329,9 @@ class GraphBuilder:
         ], dtype=np.float32)
 
         # ---- actions
-        a_feat, a_type, a_idx, acts = self._actions(i_act, active, d_start, nrem, e_trucks, nd_real, pos)
+        a_feat, a_type, a_idx, acts, need_h = self._actions(i_act, active, d_start, nrem, e_trucks, nd_real, pos)
         return StateGraph({"truck": xt, "delivery": xd, "charger": xc}, edges, active, glob, acts,
-                          a_feat, a_type, a_idx)
+                          a_feat, a_type, a_idx, need_h)
 
     def _dd_edges(self, nrem, d_start, flex, d_nodes, nd_real, e_trucks) -> tuple[np.ndarray, np.ndarray]:
         src: list[np.ndarray] = []
@@ -372,19 +377,28 @@ class GraphBuilder:
     def _actions(self, i_act, active, d_start, nrem, e_trucks, nd_real, pos):
         sim = self.sim
         acts = np.asarray(sim.feasible, dtype=np.int64)
+        eb = np.asarray(sim.est_energy, dtype=np.float64)
+        et = np.asarray(sim.est_time, dtype=np.float64)
+        need_h: tuple[float, ...] = ()
+        if self.need_charges > 0 and i_act >= 0 and len(acts) and acts[-1] >= self.c0:
+            cand = need_charges(sim, i_act, self.need_charges)
+            if cand:
+                need_h = tuple(h for h, _ in cand)
+                n = sim.space.n
+                acts = np.concatenate((acts, np.arange(n, n + len(cand), dtype=np.int64)))
+                eb = np.concatenate((eb, [e for _, e in cand]))
+                et = np.concatenate((et, [sim.t + h for h in need_h]))
         A = len(acts)
         a_feat = np.zeros((A, ACTION_FEATURES), dtype=np.float32)
         a_type = np.zeros(A, dtype=np.int64)
         a_idx = np.zeros(A, dtype=np.int64)
         if A == 0 or i_act < 0:
-            return a_feat, a_type, a_idx, acts
+            return a_feat, a_type, a_idx, acts, need_h
         C, D, c0 = self.C, self.D, self.c0
         cap = self.cap[i_act]
         bmin = self.bmin[i_act]
         st = self.st
         alpha = sim.alpha
-        eb = np.asarray(sim.est_energy, dtype=np.float64)
-        et = np.asarray(sim.est_time, dtype=np.float64)
         is_c = acts < C
         is_d = (acts >= C) & (acts < C + D)
         is_e = acts == C + D
@@ -394,7 +408,9 @@ class GraphBuilder:
         a_feat[:, 4] = eb / cap
         a_feat[:, 5] = (et - sim.t) * (1.0 / TIME_SCALE_H)
         hrs = np.zeros(A)
-        hrs[is_h] = self.hours[acts[is_h] - c0]
+        listed = is_h & (acts < c0 + len(self.hours))
+        hrs[listed] = self.hours[acts[listed] - c0]
+        hrs[is_h & ~listed] = need_h
         a_feat[:, 6] = hrs / 12.0
         # target node in the network, and the goal after it (for the reserve feature)
         rem = sim.remaining[i_act]
@@ -435,7 +451,7 @@ class GraphBuilder:
         need[has_goal] = alpha * st.en[tgt[has_goal], nxt_goal[has_goal]]
         # after the last goal: no further need; otherwise the goal must leave a charger reachable
         a_feat[:, 7] = (eb - bmin - need) / cap
-        return a_feat, a_type, a_idx, acts
+        return a_feat, a_type, a_idx, acts, need_h
 
 
 @dataclass

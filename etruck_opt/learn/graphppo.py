@@ -36,6 +36,7 @@ from ..instance import Instance
 from ..scenarios import ScenarioSource, Setting
 from ..sim.engine import FAILED, Simulator
 from ..sim.metrics import card_summary
+from .charge_menu import take
 from .checkpoint import load_checkpoint, load_state, save_checkpoint
 from .config import PPOConfig
 from .graph_net import GraphActorCritic, NetConfig, choose, entropy, log_probs
@@ -63,9 +64,10 @@ class TrainState:
 class _Env:
     """One simulator plus the bookkeeping of the decision chains of its current episode."""
 
-    def __init__(self, source: ScenarioSource, rng: np.random.Generator):
+    def __init__(self, source: ScenarioSource, rng: np.random.Generator, need_charges: int = 0):
         self.source = source
         self.rng = rng
+        self.need_charges = need_charges
         self.sim: Simulator | None = None
         self.steps = 0  # decisions in the current rollout
         self.reset()
@@ -76,7 +78,7 @@ class _Env:
         inst = self.source.make(seed, k)
         self.sim = Simulator(inst)
         self.sim.reset(seed)
-        self.builder = GraphBuilder(self.sim)
+        self.builder = GraphBuilder(self.sim, self.need_charges)
         sim = self.sim
         self.w = (sim.w_del, sim.w_time, sim.w_fail)
         # truck → (buffer index of its last decision, its cumulative reward then)
@@ -152,7 +154,7 @@ def _evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], se
         for j in chunk:
             sim = Simulator(make(seeds[j]))
             sim.reset(seeds[j])
-            sims[j], builders[j], spent[j] = sim, GraphBuilder(sim), 0.0
+            sims[j], builders[j], spent[j] = sim, GraphBuilder(sim, model.cfg.need_charges), 0.0
         live = [j for j in chunk if not sims[j].done]
         while live:
             t0 = time.perf_counter()
@@ -163,9 +165,9 @@ def _evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], se
                 slots = choose(logits, greedy, gen)
             acts = batch.actions.gather(1, slots.unsqueeze(1)).squeeze(1).tolist()
             share = (time.perf_counter() - t0) / len(live)
-            for j, a in zip(live, acts):
+            for j, a, g in zip(live, acts, graphs):
                 spent[j] += share
-                sims[j].step(a)
+                take(sims[j], a, g.need_h)
             live = [j for j in live if not sims[j].done]
         for j in chunk:
             out[j] = sims[j].metrics(spent[j])
@@ -277,7 +279,8 @@ class GraphPPOTrainer:
         per environment as cover them (at most a full rollout)."""
         cfg = self.cfg
         if self._envs is None:
-            self._envs = [_Env(self.source, np.random.default_rng(self.rng.integers(2**63))) for _ in range(cfg.n_envs)]
+            self._envs = [_Env(self.source, np.random.default_rng(self.rng.integers(2**63)),
+                               self.model.cfg.need_charges) for _ in range(cfg.n_envs)]
         envs = self._envs
         per_env = cfg.n_steps
         if left is not None and left < cfg.n_envs * cfg.n_steps:
@@ -315,11 +318,11 @@ class GraphPPOTrainer:
                         buf.reward[prev[0]] = (c_now - prev[1]) * scale
                         buf.next[prev[0]] = idx
                     e.open[i] = (idx, c_now)
-                    sim.step(acts[k])
+                    take(sim, acts[k], graphs[k].need_h)
                 else:
                     if e.prev >= 0:
                         buf.next[e.prev] = idx
-                    buf.reward[idx] = sim.step(acts[k]) * scale
+                    buf.reward[idx] = take(sim, acts[k], graphs[k].need_h) * scale
                     e.prev = idx
                 e.steps += 1
                 if sim.done:

@@ -33,10 +33,14 @@ from ..instance import Instance
 from ..plan import Plan, PlanFollower
 from ..policies.base import Decision
 from ..sim.engine import Simulator
+from .charge_menu import need_charges, take
 from .graph_net import GraphActorCritic, NetConfig, log_probs
 from .graph_obs import GraphBuilder, StateGraph, collate
 
 _TOL_H = 1e-9
+# a charge-to-need candidate this much shorter than the plan's charge stands for it: both aim at the
+# same α-level, and the candidate's own margin covers the solver's rounding
+_NEED_TOL_H = 0.01
 
 
 @dataclass
@@ -55,9 +59,10 @@ class ActionSetFollower:
 
     name = "plan-actionset"
 
-    def __init__(self, plan: Plan):
+    def __init__(self, plan: Plan, need_charges: int = 0):
         self.inner = PlanFollower(plan)
         self.plan = plan
+        self.need_charges = need_charges  # charge-to-need candidates on the menu (`charge_menu`)
         self.stats = FollowStats()
 
     @property
@@ -70,8 +75,9 @@ class ActionSetFollower:
         self.inner.reset(sim, seed)
         self.stats = FollowStats()
 
-    def act(self, decision: Decision) -> int:
-        """The plan's action, mapped into the feasible action set."""
+    def act(self, decision: Decision) -> int | tuple[str, float]:
+        """The plan's action, mapped into the feasible action set (a charge-to-need candidate is
+        returned as ("charge", hours))."""
         a = self.inner.act(decision)
         self.stats.decisions += 1
         return self.to_action_set(decision, a)
@@ -92,19 +98,23 @@ class ActionSetFollower:
         self.stats.off_menu_drives += 1
         return self._nearest_offered(sim, decision.truck, int(arg), acts)
 
-    def _charge(self, sim: Any, i: int, hours: float, acts: Sequence[int]) -> int:
+    def _charge(self, sim: Any, i: int, hours: float, acts: Sequence[int]) -> int | tuple[str, float]:
+        """The shortest offered charge (listed duration, or charge-to-need candidate) that charges at
+        least `hours`, or fills the battery; the longest if none does."""
         sp = sim.space
         charges = [a for a in acts if a >= sp.charge0]
         if not charges:
             return int(acts[0])
         table = sim.tables[i][sim.port[i]]
         room = table.full_h - table.time_from_empty(sim.energy[i])  # hours until the battery is full
-        for a in charges:
-            d = sp.durations[a - sp.charge0]
-            if d >= hours - _TOL_H or d >= room - _TOL_H:
+        menu = sorted([(min(sp.durations[a - sp.charge0], room), int(a), _TOL_H) for a in charges]
+                      + [(h, ("charge", h), _NEED_TOL_H) for h, _ in need_charges(sim, i, self.need_charges)],
+                      key=lambda x: x[0])
+        for d, a, tol in menu:
+            if d >= hours - tol or d >= room - _TOL_H:
                 self.stats.rounded_charges += abs(d - hours) > 1e-6
-                self.stats.rounding_h += max(0.0, min(d, room) - hours)
-                return int(a)
+                self.stats.rounding_h += max(0.0, d - hours)
+                return a
         return int(charges[-1])
 
     @staticmethod
@@ -180,21 +190,24 @@ def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations |
     sim.reset(seed)
     expert.reset(sim, seed)
     rng = np.random.default_rng(seed)
-    builder = GraphBuilder(sim)
-    c0 = sim.space.charge0
+    builder = GraphBuilder(sim, getattr(expert, "need_charges", 0))
+    sp = sim.space
+    c0 = sp.charge0
     while not sim.done:
         d = Decision(sim)
         a = expert.act(d)
-        if a not in d.actions:
+        g = builder.build() if len(d.actions) > 1 or isinstance(a, tuple) else None
+        if isinstance(a, tuple) and a[0] == "charge" and g is not None and a[1] in g.need_h:
+            a = sp.n + g.need_h.index(a[1])
+        elif a not in d.actions:
             raise ValueError(f"the expert chose {a!r}, not one of the feasible actions {d.actions}")
-        if len(d.actions) > 1:
-            g = builder.build()
+        if g is not None and len(g.actions) > 1:
             out.graphs.append(g)
             out.slots.append(int(np.flatnonzero(g.actions == a)[0]))
-        if charge_noise > 0 and a >= c0 and rng.random() < charge_noise:
+        if charge_noise > 0 and c0 <= a < sp.n and rng.random() < charge_noise:
             alt = [b for b in (a - 1, a + 1) if b in d.actions]
             a = alt[int(rng.integers(len(alt)))] if alt else a
-        sim.step(a)
+        take(sim, a, g.need_h if g is not None else ())
     out.episodes += 1
     stats = getattr(expert, "stats", None)
     if isinstance(stats, FollowStats):
@@ -205,8 +218,9 @@ def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations |
 
 def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int], planner: dict | None = None,
                            deterministic: bool | None = None, plans: dict[int, Plan] | None = None,
-                           charge_noise: float = 0.0) -> Demonstrations:
-    """Plan every scenario of `seeds` (instance make(seed)) and record the expert's decisions.
+                           charge_noise: float = 0.0, need_charges: int = 0) -> Demonstrations:
+    """Plan every scenario of `seeds` (instance make(seed)) and record the expert's decisions
+    (`need_charges`: the charge-to-need candidates on the expert's and the network's menu).
 
     `plans` caches the plans by seed (filled here), so that noisy passes re-use them."""
     data = Demonstrations()
@@ -222,7 +236,7 @@ def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int]
         if not covers(plan, inst):
             data.skipped += 1
             continue
-        record_episode(Simulator(inst, deterministic=deterministic), ActionSetFollower(plan), s, out=data,
+        record_episode(Simulator(inst, deterministic=deterministic), ActionSetFollower(plan, need_charges), s, out=data,
                        charge_noise=charge_noise)
     return data
 

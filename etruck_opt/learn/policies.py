@@ -20,6 +20,7 @@ from typing import Any
 
 from ..errors import InstanceError
 from ..policies.base import Decision
+from .charge_menu import command
 
 # torch, numpy and the networks are imported where they are used, so that importing this module
 # costs nothing until a policy is built.
@@ -142,25 +143,29 @@ class GraphPPOPolicy:
             from .graph_obs import GraphBuilder
 
             self._sim, self._inst = sim, sim.instance
-            self.builder = GraphBuilder(sim)
+            self.builder = GraphBuilder(sim, self.model.cfg.need_charges)
 
     def distribution(self, sim: Any) -> dict[int, float]:
         """π(a | s) over the feasible actions of the current decision."""
         self._bind(sim)
         g = self.builder.build()
         p = self._torch.softmax(self._torch.from_numpy(self.actor.logits(g)), dim=0).tolist()
-        return dict(zip(g.actions.tolist(), p))
+        return {command(sim, a, g.need_h): q for a, q in zip(g.actions.tolist(), p)}
 
-    def act(self, decision: Decision) -> int:
-        self._bind(decision.sim)
+    def act(self, decision: Decision) -> int | tuple[str, float]:
+        """The chosen action id, or ("charge", hours) for a charge-to-need candidate."""
+        sim = decision.sim
+        self._bind(sim)
         g = self.builder.build()
         if len(g.actions) == 1:
-            return int(g.actions[0])
+            return command(sim, int(g.actions[0]), g.need_h)
         logits = self.actor.logits(g)
         if self.greedy:
-            return int(g.actions[int(logits.argmax())])
-        probs = self._torch.softmax(self._torch.from_numpy(logits), dim=0)
-        return int(g.actions[int(self._torch.multinomial(probs, 1, generator=self.gen)[0])])
+            slot = int(logits.argmax())
+        else:
+            probs = self._torch.softmax(self._torch.from_numpy(logits), dim=0)
+            slot = int(self._torch.multinomial(probs, 1, generator=self.gen)[0])
+        return command(sim, int(g.actions[slot]), g.need_h)
 
 
 def load_graphppo(path: str | os.PathLike, greedy: bool = True, seed: int = 0) -> GraphPPOPolicy:
