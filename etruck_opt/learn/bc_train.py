@@ -5,9 +5,13 @@ from validation and the card's test seeds) with the port-aware MILP, record the 
 action set (`ActionSetFollower`), plus `noisy_passes` more passes over the same plans with charge
 noise; fit the GraphPPO network by cross-entropy; after every epoch run the greedy network on the
 validation seeds (VALID_SEED_BASE + k) and keep the epoch with the highest success, then the
-shortest total time. The checkpoint is a `graphppo` one (the same network and observation), so
-`graphppo:PATH` runs it; it holds no PPO optimiser state, so `etruck train --resume` refuses it.
-`finetune_ppo` continues such weights with PPO (a regular GraphPPO trainer checkpoint).
+shortest total time. Then `dagger_rounds` DAgger rounds (`dagger`): the best network so far drives
+fresh training seeds, `milp-replan` labels the states it reaches, the labels join the data and
+`dagger_epochs` more epochs run (validated and kept the same way). The checkpoint is a `graphppo`
+one (the same network and observation), so `graphppo:PATH` runs it; it holds no PPO optimiser
+state, so `etruck train --resume` refuses it. `finetune_ppo` continues such weights with PPO (a
+regular GraphPPO trainer checkpoint); `imitate_then_finetune` (`python -m etruck_opt.learn.bc_train`)
+is the whole recipe of a shipped checkpoint.
 """
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ from ..scenarios import ScenarioSource, Setting
 from ..sim.metrics import card_summary
 from .checkpoint import save_checkpoint
 from .config import PPOConfig
+from .dagger import label_on_policy
 from .graph_net import NetConfig
 from .graph_obs import GRAPH_LAYOUT
 from .graphppo import TRAIN_SEED_BASE, VALID_SEED_BASE, GraphPPOTrainer, evaluate_model
@@ -45,6 +50,11 @@ class BCRecipe:
     holdout: float = 0.1
     val_scenarios: int = 20
     seed: int = 0
+    dagger_rounds: int = 0          # DAgger rounds after cloning (`dagger`), each on fresh training seeds
+    dagger_scenarios: int = 40      # scenarios the network drives per round
+    dagger_beta: float = 0.5        # probability of executing the expert's action, halved each round
+    dagger_epochs: int = 5          # cloning epochs on the grown data set per round
+    expert_time_limit_s: float = 10.0  # milp-replan's limit per re-solve
     bc: BCConfig = field(default_factory=BCConfig)
     net: NetConfig = field(default_factory=NetConfig)
 
@@ -121,24 +131,40 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
     opt = torch.optim.Adam(model.parameters(), lr=recipe.bc.lr, weight_decay=recipe.bc.weight_decay)
     val_seeds = [VALID_SEED_BASE + k for k in range(recipe.val_scenarios)]
     rows: list[dict] = []
-    best, best_state, best_epoch = None, None, 0
+    best: list = [None, None, 0]  # validation figures, weights, epoch
     one = BCConfig(**{**asdict(recipe.bc), "epochs": 1})
-    for ep in range(recipe.bc.epochs):
-        one = BCConfig(**{**asdict(one), "seed": recipe.bc.seed + ep})
-        hist = behaviour_clone(model, train, one, val=val, opt=opt)
+
+    def epoch(ep: int, stage: str) -> None:
+        hist = behaviour_clone(model, train, BCConfig(**{**asdict(one), "seed": recipe.bc.seed + ep}), val=val, opt=opt)
         m = card_summary(evaluate_model(model, make, val_seeds))
-        row = {"epoch": ep + 1, "wall_s": round(time.perf_counter() - t0, 1), "train_loss": hist.train_loss[-1],
-               "val_loss": hist.val_loss[-1] if hist.val_loss else math.nan,
+        row = {"epoch": ep + 1, "stage": stage, "samples": len(train), "wall_s": round(time.perf_counter() - t0, 1),
+               "train_loss": hist.train_loss[-1], "val_loss": hist.val_loss[-1] if hist.val_loss else math.nan,
                "val_agreement": hist.val_agreement[-1] if hist.val_agreement else math.nan,
                "val_success_pct": m["success_pct"], "val_total_time_h": m["total_time_h"],
                "val_charging_time_h": m["charging_time_h"]}
         rows.append(row)
         if log is not None:
             log(", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()))
-        if _better(m, best):
-            best, best_epoch = m, ep + 1
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
-    return BCResult(best_state, best_epoch, rows, demos.stats.decisions, len(demos),
+        if _better(m, best[0]):
+            best[:] = [m, {k: v.clone() for k, v in model.state_dict().items()}, ep + 1]
+
+    for ep in range(recipe.bc.epochs):
+        epoch(ep, "bc")
+    ep = recipe.bc.epochs
+    for r in range(recipe.dagger_rounds):
+        # the best network so far drives; the expert's labels of the states it reaches join the data
+        driver = new_model(recipe.seed, recipe.net)
+        driver.load_state_dict(best[1])
+        lo = TRAIN_SEED_BASE + recipe.train_scenarios + r * recipe.dagger_scenarios
+        beta = recipe.dagger_beta * 0.5 ** r
+        got = label_on_policy(driver, make, range(lo, lo + recipe.dagger_scenarios), beta,
+                              recipe.expert_time_limit_s, seed=recipe.seed + r)
+        train.extend(got)
+        demos.stats.decisions += got.stats.decisions
+        for _ in range(recipe.dagger_epochs):
+            epoch(ep, f"dagger{r + 1}")
+            ep += 1
+    return BCResult(best[1], best[2], rows, demos.stats.decisions, len(train) + len(val),
                     time.perf_counter() - t0), source
 
 
@@ -218,7 +244,8 @@ def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_ste
     plans = plan_training_seeds(recipe, workers, plan_cache)
     collect_s = time.perf_counter() - t0
     result, source = train_bc(recipe, log=log, plans=plans)
-    tr = finetune_ppo(result.state, source, out, warmup_steps, finetune_steps, net=recipe.net)
+    tr = finetune_ppo(result.state, source, out, warmup_steps if finetune_steps > 0 else 0, finetune_steps,
+                      net=recipe.net)
     wall = time.perf_counter() - t0
     card_extra = {
         "wall_time_s": round(wall, 1),
@@ -249,16 +276,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--epochs", type=int, default=25)
     ap.add_argument("--minibatch", type=int, default=64)
     ap.add_argument("--need-charges", type=int, default=0, help="charge-to-need candidates on the menu (0: none)")
+    ap.add_argument("--dagger-rounds", type=int, default=0)
+    ap.add_argument("--dagger-scenarios", type=int, default=BCRecipe.dagger_scenarios)
+    ap.add_argument("--dagger-epochs", type=int, default=BCRecipe.dagger_epochs)
     ap.add_argument("--finetune-steps", type=int, default=0)
     ap.add_argument("--warmup-steps", type=int, default=8192)
     ap.add_argument("--workers", type=int, default=1, help="planning processes")
     ap.add_argument("--plan-cache", help="folder keeping the expert's plans between runs")
     ap.add_argument("--test-scenarios", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads")
     ap.add_argument("-o", "--output", required=True)
     a = ap.parse_args(argv)
+    torch.set_num_threads(max(1, a.threads))
     recipe = BCRecipe(setting=a.setting, network=a.network, train_scenarios=a.scenarios,
-                      planner_time_limit_s=a.planner_time_limit, seed=a.seed,
+                      planner_time_limit_s=a.planner_time_limit, seed=a.seed, dagger_rounds=a.dagger_rounds,
+                      dagger_scenarios=a.dagger_scenarios, dagger_epochs=a.dagger_epochs,
                       bc=BCConfig(epochs=a.epochs, minibatch=a.minibatch, seed=a.seed),
                       net=NetConfig(need_charges=a.need_charges))
     card = imitate_then_finetune(recipe, a.output, a.finetune_steps, a.warmup_steps, a.workers, a.plan_cache,

@@ -54,30 +54,30 @@ class FollowStats:
     off_menu_drives: int = 0  # drives to a node the action set does not offer
 
 
-class ActionSetFollower:
-    """A PlanFollower whose every action is an index of the simulator's feasible action list."""
+class ActionSetExpert:
+    """An expert policy (any: a plan's follower, `milp-replan`) whose every action is mapped into
+    GraphPPO's menu: an index of the simulator's feasible action list, or a charge-to-need candidate
+    (returned as ("charge", hours))."""
 
-    name = "plan-actionset"
+    name = "expert-actionset"
 
-    def __init__(self, plan: Plan, need_charges: int = 0):
-        self.inner = PlanFollower(plan)
-        self.plan = plan
+    def __init__(self, inner: Any, need_charges: int = 0):
+        self.inner = inner
         self.need_charges = need_charges  # charge-to-need candidates on the menu (`charge_menu`)
         self.stats = FollowStats()
 
     @property
     def deviations(self) -> int:
-        """The follower's recovery count (reported as plan_deviations)."""
-        return self.inner.deviations
+        """The expert's recovery count (reported as plan_deviations)."""
+        return int(getattr(self.inner, "deviations", 0))
 
     def reset(self, sim: Any, seed: int) -> None:
-        """Start an episode: reset the plan pointers and the statistics."""
+        """Start an episode: reset the expert and the statistics."""
         self.inner.reset(sim, seed)
         self.stats = FollowStats()
 
     def act(self, decision: Decision) -> int | tuple[str, float]:
-        """The plan's action, mapped into the feasible action set (a charge-to-need candidate is
-        returned as ("charge", hours))."""
+        """The expert's action, mapped into the menu."""
         a = self.inner.act(decision)
         self.stats.decisions += 1
         return self.to_action_set(decision, a)
@@ -131,6 +131,16 @@ class ActionSetFollower:
             if t < best_t:
                 best, best_t = int(a), t
         return best
+
+
+class ActionSetFollower(ActionSetExpert):
+    """A PlanFollower whose every action is on GraphPPO's menu."""
+
+    name = "plan-actionset"
+
+    def __init__(self, plan: Plan, need_charges: int = 0):
+        super().__init__(PlanFollower(plan), need_charges)
+        self.plan = plan
 
 
 @dataclass

@@ -1,0 +1,59 @@
+"""DAgger: the labels are the re-planning expert's actions on the states the network reaches."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from etruck_opt.generate import generate_instance
+from etruck_opt.learn.dagger import label_on_policy
+from etruck_opt.learn.graph_net import NetConfig
+from etruck_opt.learn.imitation import ActionSetExpert, new_model, record_episode
+from etruck_opt.network import synthetic
+from etruck_opt.policies.milp_replan import MilpReplan
+from etruck_opt.sim.engine import Simulator
+
+torch.set_num_threads(1)
+NET = synthetic(0)
+
+
+def _make(seed: int):
+    return generate_instance(NET, 3, 3, "sequential", seed, network_path="synthetic:0")
+
+
+def test_with_beta_one_the_expert_drives_and_labels_exactly_its_own_episode():
+    model = new_model(0, NetConfig(need_charges=4))
+    got = label_on_policy(model, _make, [4], beta=1.0, expert_time_limit=5.0)
+    ref, _ = record_episode(Simulator(_make(4)), ActionSetExpert(MilpReplan(time_limit=5.0, seed=4), 4), 4)
+    assert got.episodes == 1 and len(got) == len(ref) > 0
+    assert got.slots == ref.slots
+    for g, h in zip(got.graphs, ref.graphs):
+        assert g.actions.tolist() == h.actions.tolist()
+        assert g.need_h == h.need_h
+
+
+def test_the_network_drives_and_every_label_is_on_its_menu():
+    model = new_model(1, NetConfig(need_charges=4))
+    got = label_on_policy(model, _make, [5, 6], beta=0.0, expert_time_limit=5.0)
+    assert got.episodes == 2 and len(got) > 0
+    for g, slot in zip(got.graphs, got.slots):
+        assert 0 <= slot < len(g.actions) and len(g.actions) > 1
+    # the untrained network's episodes differ from the expert's: some labels disagree with its choice
+    from etruck_opt.learn.imitation import score
+
+    _, agree = score(model, got)
+    assert agree < 1.0
+    assert np.isfinite(agree)
+
+
+def test_dagger_rounds_grow_the_data_and_are_logged(tmp_path):
+    from etruck_opt.learn.bc_train import BCRecipe, train_bc
+    from etruck_opt.learn.imitation import BCConfig
+
+    recipe = BCRecipe(setting="2T3S", network="synthetic", train_scenarios=4, planner_time_limit_s=5.0,
+                      val_scenarios=2, dagger_rounds=1, dagger_scenarios=2, dagger_epochs=2,
+                      expert_time_limit_s=5.0, bc=BCConfig(epochs=2, minibatch=32), net=NetConfig(need_charges=4))
+    result, _ = train_bc(recipe)
+    stages = [r["stage"] for r in result.rows]
+    assert stages == ["bc", "bc", "dagger1", "dagger1"]
+    assert result.rows[2]["samples"] > result.rows[1]["samples"]
+    assert result.samples >= result.rows[-1]["samples"]
