@@ -28,11 +28,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def training_throughput(source: ScenarioSource, rollouts: int, out: Path, init: str | None) -> dict:
-    tr = GraphPPOTrainer(source, 0, PPOConfig(eval_every=10**12), NetConfig(), out, out.with_suffix(".csv"), True)
+    trained = None
     if init:  # start from trained weights: episodes as long as in the bulk of a training run
         from etruck_opt.learn.graphppo import load_model
 
-        tr.model.load_state_dict(load_model(init)[0].state_dict())
+        trained = load_model(init)[0]
+    net = trained.cfg if trained is not None else NetConfig()
+    tr = GraphPPOTrainer(source, 0, PPOConfig(eval_every=10**12), net, out, out.with_suffix(".csv"), True)
+    if trained is not None:
+        tr.model.load_state_dict(trained.state_dict())
     tr._update(tr._collect()[0])  # warm-up rollout
     steps = 0
     t_col = t_upd = 0.0
@@ -57,7 +61,7 @@ def inference_latency(source: ScenarioSource, policy: GraphPPOPolicy, episodes: 
         sim = Simulator(source.make(s))
         sim.reset(s)
         policy.reset(sim, s)
-        gb = GraphBuilder(sim)
+        gb = GraphBuilder(sim, policy.model.cfg.need_charges)
         while not sim.done:
             t0 = time.perf_counter()
             a = policy.act(Decision(sim))
@@ -74,7 +78,10 @@ def inference_latency(source: ScenarioSource, policy: GraphPPOPolicy, episodes: 
                 policy.model(b, value=False)
             t4 = time.perf_counter()
             build, actor, torch_s, n = build + t2 - t1, actor + t3 - t2, torch_s + t4 - t3, n + 1
-            sim.step(a)
+            if isinstance(a, tuple):  # a charge-to-need candidate
+                sim.step_charge(a[1])
+            else:
+                sim.step(a)
     per.sort()
     return {"decisions": len(per), "mean_ms": 1e3 * statistics.fmean(per), "p50_ms": 1e3 * per[len(per) // 2],
             "p95_ms": 1e3 * per[int(0.95 * (len(per) - 1))], "build_ms": 1e3 * build / n, "actor_ms": 1e3 * actor / n,

@@ -45,6 +45,7 @@ from .graph_obs import (
     NODE_TYPES,
     OUT_SLOT,
     RELATIONS,
+    ROUTE_FEATURES,
     TRUCK_FEATURES,
     GraphBatch,
 )
@@ -125,7 +126,7 @@ class GraphActorCritic(nn.Module):
         self.glob = nn.Linear(GLOBAL_FEATURES, H)
         S = 5 * H
         self.critic = nn.Sequential(nn.Linear(S, cfg.critic_hidden), nn.ReLU(), nn.Linear(cfg.critic_hidden, 1))
-        self.a_in = nn.Linear(ACTION_FEATURES, H)
+        self.a_in = nn.Linear(ACTION_FEATURES + (ROUTE_FEATURES if cfg.need_charges > 0 else 0), H)
         self.a_tgt = nn.Linear(H, H, bias=False)
         self.a_ctx = nn.Linear(S, H, bias=False)
         self.a_self = nn.ModuleList([nn.Linear(H, H) for _ in range(cfg.action_layers)])

@@ -19,7 +19,10 @@ Action graph: one node per feasible action with [type one-hot, est. energy after
 charge hours, reserve toward the next goal], plus a pointer to the state-graph node it targets
 (the station driven to or charged at, the delivery or depot driven to). With `need_charges` = k > 0
 the charge-to-need candidates of `charge_menu` follow the simulator's actions as more charge nodes
-(ids space.n + j, hours in `need_h`); k = 0 is the paper's menu.
+(ids space.n + j, hours in `need_h`), and every action gets ROUTE_FEATURES more: the energy it
+leaves above the α-level of the whole rest of the route from its target, and the share of the
+remaining stops that energy reaches without a charge (what tells a charge that suffices from one
+that does not); k = 0 is the paper's menu.
 
 `collate(graphs)` stacks many graphs into one `GraphBatch` of torch tensors (one forward per PPO
 step for all environments); node indices are offset per graph, actions padded per graph.
@@ -33,7 +36,7 @@ import numpy as np
 import torch
 
 from ..sim.engine import CHARGING, DONE, FAILED, PENDING, ROUTING, UNLOADING, WAITING, Simulator
-from .charge_menu import need_charges
+from .charge_menu import need_charges, route_order
 
 NODE_TYPES = ("truck", "delivery", "charger")
 # (name, sender type, receiver type)
@@ -60,6 +63,7 @@ DELIVERY_FEATURES = 7
 CHARGER_FEATURES = 9
 EDGE_FEATURES = 4
 ACTION_FEATURES = 8
+ROUTE_FEATURES = 2  # appended to the action features on a menu with charge-to-need candidates
 GLOBAL_FEATURES = 6
 
 TIME_SCALE_H = 10.0  # travel times are divided by this
@@ -389,7 +393,7 @@ class GraphBuilder:
                 eb = np.concatenate((eb, [e for _, e in cand]))
                 et = np.concatenate((et, [sim.t + h for h in need_h]))
         A = len(acts)
-        a_feat = np.zeros((A, ACTION_FEATURES), dtype=np.float32)
+        a_feat = np.zeros((A, ACTION_FEATURES + (ROUTE_FEATURES if self.need_charges > 0 else 0)), dtype=np.float32)
         a_type = np.zeros(A, dtype=np.int64)
         a_idx = np.zeros(A, dtype=np.int64)
         if A == 0 or i_act < 0:
@@ -451,7 +455,40 @@ class GraphBuilder:
         need[has_goal] = alpha * st.en[tgt[has_goal], nxt_goal[has_goal]]
         # after the last goal: no further need; otherwise the goal must leave a charger reachable
         a_feat[:, 7] = (eb - bmin - need) / cap
+        if self.need_charges > 0:
+            self._route_features(a_feat, i_act, acts, tgt, eb, is_d, is_e)
         return a_feat, a_type, a_idx, acts, need_h
+
+    def _route_features(self, a_feat, i, acts, tgt, eb, is_d, is_e) -> None:
+        """Columns 8, 9: (b − b_min − α·E_rest) / cap and the share of the remaining stops reached
+        with b, where b is the action's energy after and E_rest the energy of the rest of the route
+        from its target (the expected order of `charge_menu.route_order`; after the end: none)."""
+        sim = self.sim
+        en, alpha, bmin, cap = self.st.en, sim.alpha, self.bmin[i], self.cap[i]
+        order = route_order(sim, i)
+        end = sim.end_node[i]
+        legs = np.asarray(order + ([end] if end >= 0 else []), dtype=np.int64)
+        inv = 1.0 / max(len(legs), 1)
+        steps = en[legs[:-1], legs[1:]]  # the route's own legs, in order
+        for j in range(len(acts)):
+            if is_e[j]:
+                a_feat[j, 8], a_feat[j, 9] = (eb[j] - bmin) / cap, 1.0
+                continue
+            u = int(tgt[j])
+            if not is_d[j]:
+                rest, inner = legs, steps
+            elif len(legs) and legs[0] == u:
+                rest, inner = legs[1:], steps[1:]
+            else:  # a flexible truck's delivery out of the expected order: the order without it
+                rest = legs[legs != u]
+                inner = en[rest[:-1], rest[1:]]
+            if len(rest) == 0:
+                a_feat[j, 8], a_feat[j, 9] = (eb[j] - bmin) / cap, float(is_d[j])
+                continue
+            drive = np.cumsum(np.concatenate(([en[u, rest[0]]], inner)))
+            a_feat[j, 8] = (eb[j] - bmin - alpha * drive[-1]) / cap
+            covered = int(np.searchsorted(drive, (eb[j] - bmin) / alpha, side="left"))
+            a_feat[j, 9] = (covered + is_d[j]) * inv
 
 
 @dataclass
@@ -505,7 +542,8 @@ def collate(graphs: list[StateGraph]) -> GraphBatch:
     glob = torch.from_numpy(np.stack([g.glob for g in graphs]))
     na = np.fromiter((len(g.actions) for g in graphs), dtype=np.int64, count=B)
     amax = max(int(na.max(initial=0)), 1)
-    a_feat = np.zeros((B, amax, ACTION_FEATURES), dtype=np.float32)
+    width = graphs[0].a_feat.shape[1]
+    a_feat = np.zeros((B, amax, width), dtype=np.float32)
     a_tgt = np.full((B, amax), n_tot["delivery"] + n_tot["charger"], dtype=np.int64)
     a_mask = np.zeros((B, amax), dtype=bool)
     actions = np.full((B, amax), -1, dtype=np.int64)
@@ -542,7 +580,7 @@ def _collate_one(g: StateGraph) -> GraphBatch:
     nd, nc = g.x["delivery"].shape[0], g.x["charger"].shape[0]
     tg = np.where(g.a_type == 1, g.a_idx, np.where(g.a_type == 2, nd + g.a_idx, nd + nc))
     if A == 0:
-        a_feat, tg = np.zeros((1, ACTION_FEATURES), np.float32), np.array([nd + nc])
+        a_feat, tg = np.zeros((1, g.a_feat.shape[1]), np.float32), np.array([nd + nc])
         mask, acts = np.zeros(1, bool), np.array([-1])
     else:
         a_feat, mask, acts = np.clip(g.a_feat, -CLIP, CLIP), np.ones(A, dtype=bool), g.actions

@@ -1,10 +1,11 @@
 """Learning GraphPPO from the planner: expert demonstrations and behaviour cloning.
 
-The expert is a MILP plan executed inside GraphPPO's action set (`ActionSetFollower`): the plan's
-PlanFollower decides, and what it asks outside the discrete action set is mapped into it — a
-continuous charge becomes the shortest listed duration that charges at least as much (or fills the
-battery), a drive to a node the detour screening does not offer becomes the offered action toward
-the same goal. Every recorded decision is therefore one the network can take.
+The expert is a MILP plan executed inside GraphPPO's menu (`ActionSetFollower`; `ActionSetExpert`
+maps any expert policy the same way): the plan's PlanFollower decides, and what it asks outside the
+menu is mapped into it — a continuous charge becomes the shortest offered charge (listed duration,
+or charge-to-need candidate of `charge_menu` when the network's menu has them) that charges at least
+as much (or fills the battery), a drive to a node the detour screening does not offer becomes the
+offered action toward the same goal. Every recorded decision is therefore one the network can take.
 
 `collect_demonstrations` plans training scenarios with `solve_instance`, runs the expert in the
 simulator and records, at every decision with more than one feasible action, the `StateGraph`
@@ -16,8 +17,8 @@ neighbouring listed duration with that probability while the label stays the exp
 (noise injection in the spirit of DART). The plan follower stays in step under such perturbations
 (a charge step is consumed either way; later charges aim at the planned energy levels), which is
 not true of perturbed drives (the follower's pointer would skip a delivery), so only charges are
-perturbed. DAgger with an open-loop plan as the expert has the same pointer problem; it needs a
-re-planning expert and is not done here.
+perturbed. DAgger with an open-loop plan as the expert has the same pointer problem; `dagger` uses
+the re-planning expert `milp-replan` instead.
 """
 from __future__ import annotations
 

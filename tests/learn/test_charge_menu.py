@@ -9,7 +9,7 @@ import torch
 from etruck_opt.generate import generate_instance
 from etruck_opt.learn.charge_menu import command, need_charges, route_order, take
 from etruck_opt.learn.graph_net import NetConfig
-from etruck_opt.learn.graph_obs import GraphBuilder
+from etruck_opt.learn.graph_obs import ACTION_FEATURES, ROUTE_FEATURES, GraphBuilder
 from etruck_opt.learn.imitation import ActionSetFollower, new_model, plan_scenario, record_episode
 from etruck_opt.learn.policies import GraphPPOPolicy
 from etruck_opt.network import synthetic
@@ -138,8 +138,14 @@ def test_graph_appends_candidates_after_the_simulators_actions():
     n = sim.space.n
     assert g.actions[: len(plain.actions)].tolist() == plain.actions.tolist()
     assert g.actions[len(plain.actions):].tolist() == list(range(n, n + k))
-    np.testing.assert_array_equal(g.a_feat[: len(plain.actions)], plain.a_feat)
+    np.testing.assert_array_equal(g.a_feat[: len(plain.actions), :ACTION_FEATURES], plain.a_feat)
+    assert g.a_feat.shape[1] == ACTION_FEATURES + ROUTE_FEATURES
     extra = g.a_feat[len(plain.actions):]
+    # route features: a candidate short of the whole route leaves a deficit (< 0) and reaches only part
+    # of the stops; the surplus grows with the charge
+    assert (extra[:, 8] < 0).all() or np.isclose(extra[:, 8].max(), 0.0, atol=1e-6)
+    assert (np.diff(extra[np.argsort(g.need_h), 8]) > 0).all()
+    assert ((extra[:, 9] > 0) & (extra[:, 9] <= 1)).all()
     assert (extra[:, 3] == 1).all()  # charge nodes
     np.testing.assert_allclose(extra[:, 6] * 12.0, g.need_h, rtol=1e-6)
     assert (g.a_type[len(plain.actions):] == 2).all()
@@ -191,3 +197,52 @@ def test_a_policy_with_candidates_runs_and_is_reproducible():
         pol = GraphPPOPolicy(model, greedy=False, seed=3)
         res.append(run_episode(Simulator(inst), pol, 7))
     assert res[0].total_time_h == res[1].total_time_h and res[0].reward == res[1].reward
+
+
+def _route_features_by_hand(sim, g):
+    """Columns 8, 9 of every action, computed leg by leg from their definition."""
+    i = sim.active
+    order = route_order(sim, i)
+    end = sim.end_node[i]
+    bmin, cap, alpha = sim.bmin[i], sim.cap[i], sim.alpha
+    n_legs = max(len(order) + (end >= 0), 1)
+    out = []
+    energy_after = list(sim.est_energy) + [e for _, e in need_charges(sim, i, 4)]
+    for j, a in enumerate(g.actions.tolist()):
+        eb = energy_after[j]
+        kind = int(np.argmax(g.a_feat[j, :4]))
+        if kind == 2:  # the end
+            out.append(((eb - bmin) / cap, 1.0))
+            continue
+        if kind == 0:
+            u = sim.charger_node[a]
+        elif kind == 1:
+            u = sim.stops[i][a - sim.space.n_chargers]
+        else:
+            u = sim.node[i]
+        rest = [v for v in order if v != u] if kind == 1 else order
+        drive, covered, here = 0.0, 0, u
+        for v in rest + ([end] if end >= 0 else []):
+            drive += sim.en[here][v]
+            here = v
+            covered += drive < (eb - bmin) / alpha
+        out.append(((eb - bmin - alpha * drive) / cap, (covered + (kind == 1)) / n_legs))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("mode", ["sequential", "flexible"])
+def test_route_features_follow_their_definition(mode):
+    import random
+
+    checked = 0
+    for seed in range(3):
+        sim = Simulator(_inst(seed, trucks=3, stops=4, mode=mode))
+        sim.reset(seed)
+        rng = random.Random(seed)
+        b = GraphBuilder(sim, 4)
+        while not sim.done:
+            g = b.build()
+            np.testing.assert_allclose(g.a_feat[:, 8:10], _route_features_by_hand(sim, g), atol=1e-5)
+            checked += 1
+            take(sim, int(g.actions[rng.randrange(len(g.actions))]), g.need_h)
+    assert checked > 20

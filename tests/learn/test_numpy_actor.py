@@ -30,11 +30,12 @@ def _torch_logits(model, g) -> np.ndarray:
 
 @settings(max_examples=30, deadline=None)
 @given(trucks=st.integers(1, 6), stops=st.integers(1, 5), flexible=st.booleans(), seed=st.integers(0, 10_000),
-       k=st.integers(0, 40), hidden=st.sampled_from([8, 48]), layers=st.integers(1, 3))
-def test_the_logits_are_the_torch_actors(trucks, stops, flexible, seed, k, hidden, layers):
+       k=st.integers(0, 40), hidden=st.sampled_from([8, 48]), layers=st.integers(1, 3),
+       need=st.sampled_from([0, 4]))
+def test_the_logits_are_the_torch_actors(trucks, stops, flexible, seed, k, hidden, layers, need):
     torch.manual_seed(seed)
     model = GraphActorCritic(NetConfig(hidden=hidden, message=max(4, hidden // 3), layers=layers,
-                                       action_layers=2)).eval()
+                                       action_layers=2, need_charges=need)).eval()
     actor = NumpyActor(model)
     inst = generate_instance(NET, trucks, stops, "flexible" if flexible else "sequential", seed,
                              network_path="synthetic:0")
@@ -47,7 +48,7 @@ def test_the_logits_are_the_torch_actors(trucks, stops, flexible, seed, k, hidde
         sim.step(rng.choice(sim.feasible))
     if sim.done:
         return
-    g = GraphBuilder(sim).build()
+    g = GraphBuilder(sim, need).build()
     ours, theirs = actor.logits(g), _torch_logits(model, g)
     assert ours.shape == (len(g.actions),)
     np.testing.assert_allclose(ours, theirs, rtol=1e-4, atol=5e-4)  # float32, another summation order
