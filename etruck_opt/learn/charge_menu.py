@@ -5,8 +5,10 @@ energy a planner would charge rounds up to the next hour. These candidates add, 
 charging is allowed, "charge until b = b_min + α·(energy to drive through the next k remaining
 deliveries, then to a station toward the (k+1)-th, or to the end after the last)" for
 k = 1 … `k_max` and for the whole remaining route. The station after the k-th delivery is the one
-with the smallest detour toward the next delivery (the first the simulator's screening offers). A
-candidate that asks no charge, or as much as a full battery, is left out (the durations cover it).
+with the smallest detour toward the next delivery (the first the simulator's screening offers), or,
+when that needs more than a full battery, the nearest one (what the screening requires for the
+delivery to be offered). A candidate that asks no charge, or as much as a full battery, is left out
+(the durations cover it).
 
 A candidate is executed with `Simulator.step_charge(hours)`; in a policy's action list it has the
 id `space.n + j` (past the simulator's action ids), its hours in `StateGraph.need_h[j]`.
@@ -70,6 +72,8 @@ def need_charges(sim: Any, i: int, k_max: int) -> list[tuple[float, float]]:
             if not ranked:
                 continue
             tail = en[v][cnode[ranked[0]]]
+            if not bmin + alpha * (drive + tail) + _MARGIN_KWH < cap:
+                tail = st.min_charger_energy[v]  # the nearest station instead, as the screening demands
         target = bmin + alpha * (drive + tail) + _MARGIN_KWH
         if not b < target < cap:
             continue

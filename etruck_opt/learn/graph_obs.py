@@ -21,8 +21,8 @@ charge hours, reserve toward the next goal], plus a pointer to the state-graph n
 the charge-to-need candidates of `charge_menu` follow the simulator's actions as more charge nodes
 (ids space.n + j, hours in `need_h`), and every action gets ROUTE_FEATURES more: the energy it
 leaves above the α-level of the whole rest of the route from its target, and the share of the
-remaining stops that energy reaches without a charge (what tells a charge that suffices from one
-that does not); k = 0 is the paper's menu.
+remaining stops that energy reaches without a charge, each with a station in reach after it (what
+tells a charge that suffices from one that does not); k = 0 is the paper's menu.
 
 `collate(graphs)` stacks many graphs into one `GraphBatch` of torch tensors (one forward per PPO
 step for all environments); node indices are offset per graph, actions padded per graph.
@@ -196,6 +196,11 @@ class GraphBuilder:
         sp = sim.space
         self.C, self.D, self.c0 = sp.n_chargers, sp.max_deliveries, sp.charge0
         self.hours = np.asarray(sp.durations, dtype=np.float64)
+        # energy to the nearest other station from each node (the screening's "a station in reach")
+        ec = self.st.en[:, self.st.cn].copy() if C else np.full((len(self.st.en), 1), np.inf)
+        if C:
+            ec[self.st.cn, np.arange(C)] = np.inf
+        self.min_charger_energy = ec.min(axis=1)
 
     def _pair(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Edge features [τ_uv, e_uv, τ_vu, e_vu] (scaled, clipped) for node-index arrays u → v."""
@@ -460,9 +465,10 @@ class GraphBuilder:
         return a_feat, a_type, a_idx, acts, need_h
 
     def _route_features(self, a_feat, i, acts, tgt, eb, is_d, is_e) -> None:
-        """Columns 8, 9: (b − b_min − α·E_rest) / cap and the share of the remaining stops reached
-        with b, where b is the action's energy after and E_rest the energy of the rest of the route
-        from its target (the expected order of `charge_menu.route_order`; after the end: none)."""
+        """Columns 8, 9: (b − b_min − α·E_rest) / cap, and the share of the remaining stops that b
+        reaches in a row under the α margin, each with a station still in reach after it (the last
+        stop: none needed), where b is the action's energy after and E_rest the energy of the rest of
+        the route from its target (the expected order of `charge_menu.route_order`)."""
         sim = self.sim
         en, alpha, bmin, cap = self.st.en, sim.alpha, self.bmin[i], self.cap[i]
         order = route_order(sim, i)
@@ -470,6 +476,7 @@ class GraphBuilder:
         legs = np.asarray(order + ([end] if end >= 0 else []), dtype=np.int64)
         inv = 1.0 / max(len(legs), 1)
         steps = en[legs[:-1], legs[1:]]  # the route's own legs, in order
+        mce = self.min_charger_energy
         for j in range(len(acts)):
             if is_e[j]:
                 a_feat[j, 8], a_feat[j, 9] = (eb[j] - bmin) / cap, 1.0
@@ -487,7 +494,11 @@ class GraphBuilder:
                 continue
             drive = np.cumsum(np.concatenate(([en[u, rest[0]]], inner)))
             a_feat[j, 8] = (eb[j] - bmin - alpha * drive[-1]) / cap
-            covered = int(np.searchsorted(drive, (eb[j] - bmin) / alpha, side="left"))
+            # stops reached in a row, each leaving a station in reach (the screening's rule), or the last
+            tail = mce[rest]
+            tail[-1] = 0.0
+            short = np.flatnonzero(alpha * (drive + tail) >= eb[j] - bmin)
+            covered = int(short[0]) if len(short) else len(rest)
             a_feat[j, 9] = (covered + is_d[j]) * inv
 
 

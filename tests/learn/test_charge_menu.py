@@ -76,7 +76,7 @@ def _states_with_candidates(mode: str, seeds: range):
 
 @pytest.mark.parametrize("mode", ["sequential", "flexible"])
 def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode):
-    checked = 0
+    checked = charged = 0
     for sim, i in _states_with_candidates(mode, range(4)):
         cand = need_charges(sim, i, 4)
         table = sim.tables[i][sim.port[i]]
@@ -95,6 +95,9 @@ def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode):
             else:
                 c = sim.charger_node[sim._static.ranking(v, legs[k + 1])[0]]
                 prefixes.append((k, drive + sim.en[v][c], c))
+                # the nearest station, the fallback when the first needs more than a full battery
+                near = min(sim.charger_node, key=lambda c: sim.en[v][c] if c != v else np.inf)
+                prefixes.append((k, drive + sim.en[v][near], near))
         for h, target in cand:
             assert b0 < target < sim.cap[i] and h > 0
             # the hours are the charging curve's time from b0 to the target
@@ -114,8 +117,10 @@ def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode):
         take(sim, sim.space.n + j, tuple(hours))
         while not sim.done and sim.active != i:
             sim.step(sim.feasible[0])
-        assert sim.energy[i] == pytest.approx(cand[j][1], abs=1e-6)
-    assert checked >= 5
+        if not sim.done:  # (a truncated episode ends with the truck still charging)
+            assert sim.energy[i] == pytest.approx(cand[j][1], abs=1e-6)
+            charged += 1
+    assert checked >= 5 and charged >= 2
 
 
 def test_no_candidates_where_charging_is_not_allowed():
@@ -221,11 +226,15 @@ def _route_features_by_hand(sim, g):
         else:
             u = sim.node[i]
         rest = [v for v in order if v != u] if kind == 1 else order
-        drive, covered, here = 0.0, 0, u
-        for v in rest + ([end] if end >= 0 else []):
+        legs = rest + ([end] if end >= 0 else [])
+        drive, covered, here, in_a_row = 0.0, 0, u, True
+        for k, v in enumerate(legs):
             drive += sim.en[here][v]
             here = v
-            covered += drive < (eb - bmin) / alpha
+            # reached with a station in reach after it (the simulator's screening rule), or the last
+            station = 0.0 if k == len(legs) - 1 else sim._static.min_charger_energy[v]
+            in_a_row &= alpha * (drive + station) < eb - bmin
+            covered += in_a_row
         out.append(((eb - bmin - alpha * drive) / cap, (covered + (kind == 1)) / n_legs))
     return np.array(out)
 
