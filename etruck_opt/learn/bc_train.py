@@ -233,6 +233,20 @@ def _recipe_dict(recipe: BCRecipe) -> dict:
     return d
 
 
+def training_text(recipe: BCRecipe, warmup_steps: int) -> str:
+    """The card's one-line account of how the weights were made."""
+    menu = (f"the menu with {recipe.net.need_charges} charge-to-need candidates (etruck_opt.learn.charge_menu)"
+            if recipe.net.need_charges > 0 else "the action set")
+    text = f"behaviour cloning of the port-aware MILP followed inside {menu} (etruck_opt.learn.imitation, bc_train)"
+    if recipe.dagger_rounds:
+        text += (f", then {recipe.dagger_rounds} DAgger rounds of {recipe.dagger_scenarios} scenarios labelled by "
+                 "milp-replan (etruck_opt.learn.dagger)")
+    if warmup_steps:
+        text += (", then PPO fine-tuning on the paper's reward (critic warm-up with the actor frozen for the first "
+                 f"{warmup_steps} steps)")
+    return text
+
+
 def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_steps: int, warmup_steps: int = 8192,
                           workers: int = 1, plan_cache: str | os.PathLike | None = None, test_scenarios: int = 100,
                           log: Callable[[str], None] | None = None) -> dict:
@@ -249,9 +263,7 @@ def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_ste
     wall = time.perf_counter() - t0
     card_extra = {
         "wall_time_s": round(wall, 1),
-        "training": "behaviour cloning of the port-aware MILP followed inside the action set (etruck_opt.learn."
-                    "imitation, bc_train), then PPO fine-tuning on the paper's reward (critic warm-up with the "
-                    f"actor frozen for the first {warmup_steps} steps)",
+        "training": training_text(recipe, warmup_steps if finetune_steps > 0 else 0),
         "bc_stage": {**_recipe_dict(recipe), "samples": result.samples, "best_epoch": result.best_epoch,
                      "expert_decisions": result.decisions, "plan_workers": workers,
                      "collect_wall_s": round(collect_s, 1), "bc_wall_s": round(result.wall_s, 1)},
