@@ -7,7 +7,7 @@ truck's MILP re-solved from the realised state, aware of the ports others hold),
 network's menu by `ActionSetExpert`. An open-loop plan cannot label such states (its pointers assume
 its own path); a re-planner can. With probability `beta` the expert's action is executed instead of
 the network's, so early rounds stay near good states. A decision where the expert found no plan (it
-fell back to the heuristic) is executed but not labelled.
+fell back to the heuristic), or whose action the menu leaves out, is executed but not labelled.
 """
 from __future__ import annotations
 
@@ -49,9 +49,10 @@ def label_on_policy(model: GraphActorCritic, make: Callable[[int], Instance], se
                 e = expert.act(d)
                 if isinstance(e, tuple):  # a charge-to-need candidate
                     e = sim.space.n + g.need_h.index(e[1])
-                if expert.deviations == fell_back:
+                slot = np.flatnonzero(g.actions == e)
+                if expert.deviations == fell_back and len(slot):
                     out.graphs.append(g)
-                    out.slots.append(int(np.flatnonzero(g.actions == e)[0]))
+                    out.slots.append(int(slot[0]))
                 a = e if rng.random() < beta else int(g.actions[int(actor.logits(g).argmax())])
             take(sim, a, g.need_h)
         out.episodes += 1

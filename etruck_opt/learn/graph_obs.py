@@ -19,7 +19,9 @@ Action graph: one node per feasible action with [type one-hot, est. energy after
 charge hours, reserve toward the next goal], plus a pointer to the state-graph node it targets
 (the station driven to or charged at, the delivery or depot driven to). With `need_charges` = k > 0
 the charge-to-need candidates of `charge_menu` follow the simulator's actions as more charge nodes
-(ids space.n + j, hours in `need_h`), and every action gets ROUTE_FEATURES more: the energy it
+(ids space.n + j, hours in `need_h`), a station the truck reached since its last delivery is not
+offered again (while another action is: a second visit between two stops is never shorter, and
+an untrained state can cycle between two stations), and every action gets ROUTE_FEATURES more: the energy it
 leaves above the α-level of the whole rest of the route from its target, and the share of the
 remaining stops that energy reaches without a charge, each with a station in reach after it (what
 tells a charge that suffices from one that does not); k = 0 is the paper's menu.
@@ -389,6 +391,12 @@ class GraphBuilder:
         eb = np.asarray(sim.est_energy, dtype=np.float64)
         et = np.asarray(sim.est_time, dtype=np.float64)
         need_h: tuple[float, ...] = ()
+        if self.need_charges > 0 and i_act >= 0 and len(acts) > 1:
+            # no station twice between two deliveries (never shorter), while another action remains
+            seen = sim.stations_since_stop[i_act]
+            keep = np.array([not (a < self.C and a in seen) for a in acts.tolist()])
+            if seen and keep.any() and not keep.all():
+                acts, eb, et = acts[keep], eb[keep], et[keep]
         if self.need_charges > 0 and i_act >= 0 and len(acts) and acts[-1] >= self.c0:
             cand = need_charges(sim, i_act, self.need_charges)
             if cand:

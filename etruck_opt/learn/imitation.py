@@ -212,9 +212,10 @@ def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations |
             a = sp.n + g.need_h.index(a[1])
         elif a not in d.actions:
             raise ValueError(f"the expert chose {a!r}, not one of the feasible actions {d.actions}")
-        if g is not None and len(g.actions) > 1:
+        slot = np.flatnonzero(g.actions == a) if g is not None and len(g.actions) > 1 else ()
+        if len(slot):  # (an expert's action the menu leaves out, a repeated station, is not a label)
             out.graphs.append(g)
-            out.slots.append(int(np.flatnonzero(g.actions == a)[0]))
+            out.slots.append(int(slot[0]))
         if charge_noise > 0 and c0 <= a < sp.n and rng.random() < charge_noise:
             alt = [b for b in (a - 1, a + 1) if b in d.actions]
             a = alt[int(rng.integers(len(alt)))] if alt else a

@@ -2,11 +2,14 @@
 
 User code runs behind a guard: an exception or `sys.exit()` on import, in the constructor, in
 `reset` or `act`, or an action that is not feasible, becomes one `InstanceError` line naming the
-file, the class, the decision and the reason (exit 2 in the CLI), never a traceback.
+file, the class, the decision and the reason (exit 2 in the CLI), never a traceback. An action is
+one of `decision.actions`, or a planner's continuous charge ("charge", hours) where the listed
+charge actions are allowed.
 """
 from __future__ import annotations
 
 import importlib.util
+import math
 import keyword
 import numbers
 from pathlib import Path
@@ -103,15 +106,29 @@ class UserPolicy:
         except (Exception, SystemExit) as exc:
             raise InstanceError(self.path, f"{self.cls_name}.reset", f"{_reason(exc)} (scenario {seed})") from None
 
-    def act(self, decision: Decision) -> int:
+    def act(self, decision: Decision) -> int | tuple[str, float]:
         try:
             a = self.inner.act(decision)
         except (Exception, SystemExit) as exc:
             raise self._error(decision, _reason(exc)) from None
+        if isinstance(a, tuple) and len(a) == 2 and a[0] == "charge":
+            return self._charge(decision, a[1])
         if isinstance(a, bool) or not isinstance(a, numbers.Integral) or a not in decision.actions:
             raise self._error(decision, f"returned {_one_line(repr(a))[:80]}, not a feasible action "
                                         f"(feasible: {list(decision.actions)})")
         return int(a)
+
+    def _charge(self, decision: Decision, hours: Any) -> tuple[str, float]:
+        """A continuous charge ("charge", hours), as planners command: allowed where the listed
+        charge actions are, for a finite positive duration."""
+        sp = decision.sim.space
+        ok = (isinstance(hours, numbers.Real) and not isinstance(hours, bool) and math.isfinite(hours)
+              and hours > 0 and any(x >= sp.charge0 for x in decision.actions))
+        if not ok:
+            raise self._error(decision, f"returned ('charge', {_one_line(repr(hours))[:40]}): a charge must last a "
+                                        "finite positive number of hours and is allowed only where the listed "
+                                        f"charge actions are (feasible: {list(decision.actions)})")
+        return ("charge", float(hours))
 
     def _error(self, decision: Decision, reason: str) -> InstanceError:
         sim = decision.sim

@@ -92,6 +92,7 @@ class Simulator:
         self.sessions = [0] * n
         self.fail_reason = [""] * n
         self.repeats = [dict() for _ in range(n)]
+        self.stations_since_stop = [set() for _ in range(n)]  # stations reached since the last delivery
         self.in_use = [0] * len(self.ports)
         self.queue = [deque() for _ in self.ports]
         self.heap: list = []
@@ -287,6 +288,7 @@ class Simulator:
         serve = (rem and v == rem[0]) if not self.flexible[i] else (v in rem)
         if serve:
             rem.remove(v)
+            self.stations_since_stop[i].clear()
             self.status[i] = UNLOADING
             self.act_start[i] = t
             u = self.unload[v]
@@ -297,6 +299,8 @@ class Simulator:
             self._push(t + u, _UNLOADED, i)
             return
         k = self.charger_at[v]
+        if k >= 0:
+            self.stations_since_stop[i].add(k)
         if not rem and v == self.end_node[i]:
             self._terminate(i, DONE)
         elif k >= 0:

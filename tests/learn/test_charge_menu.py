@@ -212,9 +212,10 @@ def _route_features_by_hand(sim, g):
     bmin, cap, alpha = sim.bmin[i], sim.cap[i], sim.alpha
     n_legs = max(len(order) + (end >= 0), 1)
     out = []
-    energy_after = list(sim.est_energy) + [e for _, e in need_charges(sim, i, 4)]
+    energy_after = dict(zip(sim.feasible, sim.est_energy))
+    energy_after.update((sim.space.n + j, e) for j, (_, e) in enumerate(need_charges(sim, i, 4)))
     for j, a in enumerate(g.actions.tolist()):
-        eb = energy_after[j]
+        eb = energy_after[a]
         kind = int(np.argmax(g.a_feat[j, :4]))
         if kind == 2:  # the end
             out.append(((eb - bmin) / cap, 1.0))
@@ -255,3 +256,27 @@ def test_route_features_follow_their_definition(mode):
             checked += 1
             take(sim, int(g.actions[rng.randrange(len(g.actions))]), g.need_h)
     assert checked > 20
+
+
+def test_no_station_is_offered_twice_between_two_deliveries():
+    import random
+
+    seen_filter = 0
+    for seed in range(4):
+        sim = Simulator(_inst(seed, trucks=3, stops=3))
+        sim.reset(seed)
+        rng = random.Random(seed)
+        b = GraphBuilder(sim, 4)
+        plain = GraphBuilder(sim)
+        while not sim.done:
+            g, p = b.build(), plain.build()
+            i = sim.active
+            offered = {int(a) for a in g.actions if a < sim.space.n_chargers}
+            left_out = {int(a) for a in p.actions if a < sim.space.n_chargers} - offered
+            assert left_out <= sim.stations_since_stop[i]  # only repeated stations are left out
+            if left_out:
+                seen_filter += 1
+                assert len(g.actions) >= 1
+            assert not offered & sim.stations_since_stop[i] or len(g.actions) == len(p.actions)
+            take(sim, int(g.actions[rng.randrange(len(g.actions))]), g.need_h)
+    assert seen_filter > 0

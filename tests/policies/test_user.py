@@ -80,6 +80,10 @@ BAD = {
                      "    def act(self, d):\n        return 1 / 0\n",
     "invalid_action": "class P:\n    def reset(self, sim, seed): pass\n    def act(self, d):\n        return 999\n",
     "not_an_int": "class P:\n    def reset(self, sim, seed): pass\n    def act(self, d):\n        return 'left'\n",
+    "charge_off_a_port": "class P:\n    def reset(self, sim, seed): pass\n    def act(self, d):\n"
+                         "        return ('charge', 1.5)\n",
+    "charge_nan": "class P:\n    def reset(self, sim, seed): pass\n    def act(self, d):\n"
+                  "        return ('charge', float('nan'))\n",
     "exits_in_act": "import sys\nclass P:\n    def reset(self, sim, seed): pass\n"
                     "    def act(self, d):\n        sys.exit(3)\n",
     "raises_in_reset": "class P:\n    def reset(self, sim, seed):\n        raise KeyError('x')\n"
@@ -91,6 +95,8 @@ BAD = {
     ("raises_in_act", "P.act", "raised ZeroDivisionError: division by zero at decision 1 of scenario 7: truck T0"),
     ("invalid_action", "P.act", "returned 999, not a feasible action (feasible: ["),
     ("not_an_int", "P.act", "returned 'left', not a feasible action"),
+    ("charge_off_a_port", "P.act", "returned ('charge', 1.5): a charge must last a finite positive number of hours"),
+    ("charge_nan", "P.act", "returned ('charge', nan): a charge must last"),
     ("exits_in_act", "P.act", "called sys.exit(3) at decision 1 of scenario 7"),
     ("raises_in_reset", "P.reset", "raised KeyError: 'x' (scenario 7)"),
 ])
@@ -127,3 +133,21 @@ def test_the_cli_prints_one_line_and_exits_2(tmp_path):
     assert lines[0].startswith(f"{EXAMPLE}: policy: parameter 'k' has no value")
     r = etruck("simulate", inst, "--policy", f"{EXAMPLE}:NearestCharger:charge_h=2", "--json", timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def test_a_user_policy_may_command_a_continuous_charge_where_charging_is_allowed(tmp_path):
+    f = tmp_path / "cont.py"
+    f.write_text("class P:\n"
+                 "    def reset(self, sim, seed): self.hours = []\n"
+                 "    def act(self, d):\n"
+                 "        sp = d.sim.space\n"
+                 "        if any(a >= sp.charge0 for a in d.actions):\n"
+                 "            self.hours.append(0.75)\n"
+                 "            return ('charge', 0.75)\n"
+                 "        return d.actions[0]\n")
+    inst = shipped("1T3S")
+    pol = load_policy(f"{f}:P", inst)
+    sim = Simulator(inst, trace=True)
+    m = run_episode(sim, pol, 7)
+    assert pol.hours and m.charging_sessions == len(pol.hours)
+    assert m.charging_time_h == pytest.approx(0.75 * len(pol.hours), abs=1e-9)
