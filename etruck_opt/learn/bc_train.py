@@ -266,7 +266,8 @@ def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_ste
         "training": training_text(recipe, warmup_steps if finetune_steps > 0 else 0),
         "bc_stage": {**_recipe_dict(recipe), "samples": result.samples, "best_epoch": result.best_epoch,
                      "expert_decisions": result.decisions, "plan_workers": workers,
-                     "collect_wall_s": round(collect_s, 1), "bc_wall_s": round(result.wall_s, 1)},
+                     "collect_wall_s": round(collect_s, 1), "bc_wall_s": round(result.wall_s, 1),
+                     "bc_curve": result.rows},
         "ppo_stage_wall_s": round(tr.state.wall_s, 1),
     }
     if test_scenarios > 0:

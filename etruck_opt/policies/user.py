@@ -9,8 +9,8 @@ charge actions are allowed.
 from __future__ import annotations
 
 import importlib.util
-import math
 import keyword
+import math
 import numbers
 from pathlib import Path
 from typing import Any
