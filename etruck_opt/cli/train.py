@@ -2,6 +2,11 @@
 
     etruck train --method graphppo --setting 10T3S [--network DIR] --steps N --seed K -o models/NAME.pt
                  [--resume] [--settings 1T3S,10T3S,...]
+    etruck train --imitate --setting 10T3S --network DIR --need-charges 4 --steps N -o models/NAME.pt
+                 [--expert-scenarios 200] [--dagger-rounds R] [--plan-workers 2] [--plan-cache DIR]
+
+`--imitate` first learns from the port-aware MILP (`learn/bc_train.py`: plans, behaviour cloning,
+optional DAgger), then fine-tunes with PPO for `--steps`.
 
 After training, the shipped weights (GraphPPO: the best on the validation seeds) are evaluated on
 `--test-scenarios` held-out scenarios (seeds 0..n−1, as `etruck simulate --seed 0`) beside the
@@ -52,6 +57,16 @@ def register(sub) -> None:
     p.add_argument("--test-scenarios", type=nonneg_int, default=100, help="held-out scenarios for the card (0: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=positive_int, default=1, help="torch threads for training (evaluation uses one)")
+    im = p.add_argument_group("imitation of the MILP before PPO (graphppo, one --setting; learn/bc_train.py)")
+    im.add_argument("--imitate", action="store_true",
+                    help="plan --expert-scenarios training scenarios with the port-aware MILP, clone its decisions, "
+                         "optionally DAgger, then PPO fine-tuning for --steps")
+    im.add_argument("--expert-scenarios", type=positive_int, default=200, help="training scenarios the MILP plans")
+    im.add_argument("--planner-time-limit", type=positive_float, default=30.0, help="MILP seconds per scenario")
+    im.add_argument("--bc-epochs", type=positive_int, default=50, help="behaviour-cloning epochs")
+    im.add_argument("--dagger-rounds", type=nonneg_int, default=0, help="DAgger rounds labelled by milp-replan")
+    im.add_argument("--plan-workers", type=positive_int, default=1, help="processes planning the scenarios")
+    im.add_argument("--plan-cache", help="folder keeping the expert's plans between runs")
     c = PPOConfig
     g = p.add_argument_group("graphppo (a resumed run keeps its checkpoint's values)")
     g.add_argument("--envs", type=positive_int, default=c.n_envs, help="environments stepped together")
@@ -94,7 +109,9 @@ def run(args: argparse.Namespace) -> int:
         raise InstanceError("--threads", "threads", "must be ≥ 1")
     torch.set_num_threads(args.threads)
     out = Path(args.output)
-    if args.method == "graphppo":
+    if args.imitate:
+        card_eval, trained, why = _imitate(args, out)
+    elif args.method == "graphppo":
         card_eval, trained, why = _train_graphppo(args, out)
     else:
         card_eval, trained, why = _train_sb3(args, out)
@@ -103,6 +120,30 @@ def run(args: argparse.Namespace) -> int:
     if card_eval is not None:
         _print_eval(card_eval)
     return 0
+
+
+def _imitate(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | None, int, str]:
+    from ..learn.bc_train import BCRecipe, imitate_then_finetune
+    from ..learn.graph_net import NetConfig
+    from ..learn.held_out import HeldOutEvaluation
+    from ..learn.imitation import BCConfig
+
+    if args.method != "graphppo" or args.resume or args.settings or not args.setting:
+        raise InstanceError("--imitate", "imitate", "needs --method graphppo and one --setting, without --resume")
+    from ..scenarios import ScenarioSource
+
+    ScenarioSource(args.network, _settings(args))  # the network and setting are checked before any planning
+    recipe = BCRecipe(setting=args.setting, network=args.network, train_scenarios=args.expert_scenarios,
+                      planner_time_limit_s=args.planner_time_limit, seed=args.seed, dagger_rounds=args.dagger_rounds,
+                      bc=BCConfig(epochs=args.bc_epochs, minibatch=64, seed=args.seed),
+                      net=NetConfig(hidden=args.hidden, layers=args.layers, need_charges=args.need_charges))
+    log = None if args.quiet else (lambda line: sys.stderr.write(line + "\n"))
+    card = imitate_then_finetune(recipe, out, args.steps, min(8192, args.steps // 4), workers=args.plan_workers,
+                                 plan_cache=args.plan_cache,
+                                 test_scenarios=args.test_scenarios, log=log)
+    ev = card.get("evaluation")
+    held = HeldOutEvaluation(ev["scenarios"], ev["per_setting"]) if ev else None
+    return held, card["steps"], "each environment finished its episode"
 
 
 def _train_graphppo(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | None, int, str]:

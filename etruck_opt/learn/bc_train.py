@@ -10,8 +10,8 @@ fresh training seeds, `milp-replan` labels the states it reaches, the labels joi
 `dagger_epochs` more epochs run (validated and kept the same way). The checkpoint is a `graphppo`
 one (the same network and observation), so `graphppo:PATH` runs it; it holds no PPO optimiser
 state, so `etruck train --resume` refuses it. `finetune_ppo` continues such weights with PPO (a
-regular GraphPPO trainer checkpoint); `imitate_then_finetune` (`python -m etruck_opt.learn.bc_train`)
-is the whole recipe of a shipped checkpoint.
+regular GraphPPO trainer checkpoint); `imitate_then_finetune` (`etruck train --imitate`) is the
+whole recipe of a shipped checkpoint.
 """
 from __future__ import annotations
 
@@ -274,44 +274,3 @@ def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_ste
         card_extra["evaluation"] = evaluate_held_out("graphppo", tr.model, source, test_scenarios).to_dict()
     tr.save(card_extra)
     return tr.card(card_extra)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """`python -m etruck_opt.learn.bc_train`: train an imitation checkpoint by `imitate_then_finetune`."""
-    import argparse
-    import json
-
-    ap = argparse.ArgumentParser(description=imitate_then_finetune.__doc__.splitlines()[0])
-    ap.add_argument("--setting", default="10T3S")
-    ap.add_argument("--network", required=True)
-    ap.add_argument("--scenarios", type=int, default=BCRecipe.train_scenarios, help="training scenarios planned")
-    ap.add_argument("--planner-time-limit", type=float, default=BCRecipe.planner_time_limit_s)
-    ap.add_argument("--epochs", type=int, default=25)
-    ap.add_argument("--minibatch", type=int, default=64)
-    ap.add_argument("--need-charges", type=int, default=0, help="charge-to-need candidates on the menu (0: none)")
-    ap.add_argument("--dagger-rounds", type=int, default=0)
-    ap.add_argument("--dagger-scenarios", type=int, default=BCRecipe.dagger_scenarios)
-    ap.add_argument("--dagger-epochs", type=int, default=BCRecipe.dagger_epochs)
-    ap.add_argument("--finetune-steps", type=int, default=0)
-    ap.add_argument("--warmup-steps", type=int, default=8192)
-    ap.add_argument("--workers", type=int, default=1, help="planning processes")
-    ap.add_argument("--plan-cache", help="folder keeping the expert's plans between runs")
-    ap.add_argument("--test-scenarios", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=1, help="torch threads")
-    ap.add_argument("-o", "--output", required=True)
-    a = ap.parse_args(argv)
-    torch.set_num_threads(max(1, a.threads))
-    recipe = BCRecipe(setting=a.setting, network=a.network, train_scenarios=a.scenarios,
-                      planner_time_limit_s=a.planner_time_limit, seed=a.seed, dagger_rounds=a.dagger_rounds,
-                      dagger_scenarios=a.dagger_scenarios, dagger_epochs=a.dagger_epochs,
-                      bc=BCConfig(epochs=a.epochs, minibatch=a.minibatch, seed=a.seed),
-                      net=NetConfig(need_charges=a.need_charges))
-    card = imitate_then_finetune(recipe, a.output, a.finetune_steps, a.warmup_steps, a.workers, a.plan_cache,
-                                 a.test_scenarios, log=lambda line: print(line, flush=True))
-    print(json.dumps({k: card[k] for k in ("file", "steps", "wall_time_s")}))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -62,21 +62,33 @@ def test_dagger_rounds_grow_the_data_and_are_logged(tmp_path):
 def test_the_whole_recipe_writes_a_checkpoint_that_runs_with_its_menu(tmp_path, capsys):
     import json
 
-    from etruck_opt.learn.bc_train import main
+    from etruck_opt.cli.main import main
     from etruck_opt.learn.policies import load_graphppo
     from etruck_opt.sim.runner import run_episode
 
     out = tmp_path / "m.pt"
-    rc = main(["--network", "synthetic", "--setting", "2T3S", "--scenarios", "3", "--planner-time-limit", "5",
-               "--epochs", "1", "--need-charges", "4", "--dagger-rounds", "1", "--dagger-scenarios", "1",
-               "--dagger-epochs", "1", "--finetune-steps", "64", "--warmup-steps", "32",
-               "--plan-cache", str(tmp_path / "plans"), "--test-scenarios", "0", "-o", str(out)])
+    rc = main(["train", "--imitate", "--network", "synthetic", "--setting", "2T3S", "--expert-scenarios", "3",
+               "--planner-time-limit", "5", "--bc-epochs", "1", "--need-charges", "4", "--dagger-rounds", "1",
+               "--steps", "64", "--plan-cache", str(tmp_path / "plans"), "--test-scenarios", "2", "--quiet",
+               "-o", str(out)])
     assert rc == 0
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["net"]["need_charges"] == 4
     assert "DAgger" in card["training"] and "charge-to-need" in card["training"]
     assert card["bc_stage"]["dagger_rounds"] == 1 and len(list((tmp_path / "plans").iterdir())) == 3
+    assert card["evaluation"]["scenarios"] == 2 and len(card["bc_stage"]["bc_curve"]) >= 2
+    assert "heuristic+" in capsys.readouterr().err  # the held-out figures are printed
     policy = load_graphppo(out)
     assert policy.model.cfg.need_charges == 4
     m = run_episode(Simulator(_make(8)), policy, 8)
     assert m.deliveries > 0
+
+
+def test_imitate_refuses_what_it_cannot_do(tmp_path):
+    from etruck_opt.cli.main import main
+
+    base = ["train", "--imitate", "--network", "synthetic", "--steps", "10", "-o", str(tmp_path / "m.pt")]
+    assert main(base + ["--settings", "1T3S,2T3S"]) == 2
+    assert main(base + ["--setting", "2T3S", "--method", "ppo"]) == 2
+    assert main(base[:3] + [str(tmp_path / "nowhere")] + base[4:] + ["--setting", "2T3S"]) == 2
+    assert not (tmp_path / "m.pt").exists()
