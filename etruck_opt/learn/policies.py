@@ -113,7 +113,13 @@ def _one_thread(torch: Any) -> None:
 
 class GraphPPOPolicy:
     """The GraphPPO actor: greedy (argmax) or sampling over the feasible actions only; its logits
-    come from a numpy copy of the model's actor weights, taken when the policy is built."""
+    come from a numpy copy of the model's actor weights, taken when the policy is built.
+
+    A checkpoint with the charge-to-need menu has one safety net: a truck that has reached two
+    stations since its last delivery and is still offered only drives to stations (it is lost; the
+    planners never use more than two stations a leg, and the network, off its training states, can
+    cycle until the time limit) takes that decision from `milp-replan`, its MILP re-solved from
+    the realised state. Each such decision counts as a plan deviation of the episode."""
 
     name = "graphppo"
 
@@ -133,10 +139,31 @@ class GraphPPOPolicy:
         self._inst = None
         self.builder = None
         self.gen = torch.Generator().manual_seed(seed)
+        self.deviations = 0  # decisions handed to the re-planner (the safety net above)
+        self._replan: Any = None
+        self._episode_seed = 0
 
     def reset(self, sim: Any, seed: int) -> None:
         self._bind(sim)
         self.gen = self._torch.Generator().manual_seed((self.seed * 1_000_003 + int(seed)) & (2**63 - 1))
+        self.deviations = 0
+        self._replan = None
+        self._episode_seed = int(seed)
+
+    def _cycling(self, sim: Any, i: int) -> bool:
+        """Whether truck i, on at least its second station since its last delivery, still has no
+        way to a stop: only drives to stations are offered (the planners allow two stations a leg)."""
+        c = sim.space.n_chargers
+        return len(sim.stations_since_stop[i]) >= 2 and all(a < c for a in sim.feasible)
+
+    def _escape(self, decision: Decision) -> Any:
+        from ..policies.milp_replan import MilpReplan
+
+        if self._replan is None:
+            self._replan = MilpReplan(time_limit=10.0, seed=self._episode_seed)
+            self._replan.reset(decision.sim, self._episode_seed)
+        self.deviations += 1
+        return self._replan.act(decision)
 
     def _bind(self, sim: Any) -> None:
         if sim is not self._sim or sim.instance is not self._inst:
@@ -156,6 +183,8 @@ class GraphPPOPolicy:
         """The chosen action id, or ("charge", hours) for a charge-to-need candidate."""
         sim = decision.sim
         self._bind(sim)
+        if self.model.cfg.need_charges > 0 and self._cycling(sim, decision.truck):
+            return self._escape(decision)
         g = self.builder.build()
         if len(g.actions) == 1:
             return command(sim, int(g.actions[0]), g.need_h)
