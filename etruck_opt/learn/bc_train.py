@@ -25,6 +25,7 @@ from typing import Callable
 
 import torch
 
+from ..errors import InstanceError
 from ..plan import Plan
 from ..scenarios import ScenarioSource, Setting
 from ..sim.metrics import card_summary
@@ -94,7 +95,10 @@ def plan_training_seeds(recipe: BCRecipe, workers: int = 1, cache: str | os.Path
     folder keeps them (by setting and seed, so only a recipe with the same planner may share it)."""
     seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
     if cache is not None:
-        Path(cache).mkdir(parents=True, exist_ok=True)
+        try:
+            Path(cache).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InstanceError(cache, "plan-cache", f"cannot be used as the plans' folder ({exc.strerror})") from None
     jobs = [(recipe.network, recipe.setting, s, recipe.planner_time_limit_s, str(cache) if cache else None)
             for s in seeds]
     if workers <= 1:

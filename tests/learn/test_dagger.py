@@ -91,4 +91,6 @@ def test_imitate_refuses_what_it_cannot_do(tmp_path):
     assert main(base + ["--settings", "1T3S,2T3S"]) == 2
     assert main(base + ["--setting", "2T3S", "--method", "ppo"]) == 2
     assert main(base[:3] + [str(tmp_path / "nowhere")] + base[4:] + ["--setting", "2T3S"]) == 2
+    (tmp_path / "afile").write_text("x")
+    assert main(base + ["--setting", "2T3S", "--plan-cache", str(tmp_path / "afile")]) == 2
     assert not (tmp_path / "m.pt").exists()
