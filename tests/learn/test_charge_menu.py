@@ -280,3 +280,24 @@ def test_no_station_is_offered_twice_between_two_deliveries():
             assert not offered & sim.stations_since_stop[i] or len(g.actions) == len(p.actions)
             take(sim, int(g.actions[rng.randrange(len(g.actions))]), g.need_h)
     assert seen_filter > 0
+
+
+def test_a_truck_lost_between_stations_hands_the_decision_to_the_replanner():
+    model = new_model(3, NetConfig(need_charges=4))
+    pol = GraphPPOPolicy(model, greedy=True)
+    seen_at_escape = []
+    escape = pol._escape
+
+    def watched(decision):
+        sim, i = decision.sim, decision.truck
+        seen_at_escape.append((len(sim.stations_since_stop[i]), all(a < sim.space.n_chargers for a in sim.feasible)))
+        return escape(decision)
+
+    pol._escape = watched
+    deviations = 0
+    for seed in range(6):
+        m = run_episode(Simulator(_inst(seed, trucks=3, stops=3)), pol, seed)
+        deviations += m.plan_deviations
+    assert seen_at_escape, "an untrained network gets lost somewhere in these episodes"
+    assert all(n >= 2 and only_stations for n, only_stations in seen_at_escape)
+    assert deviations == len(seen_at_escape)  # every hand-over is reported
