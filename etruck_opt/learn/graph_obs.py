@@ -485,14 +485,21 @@ class GraphBuilder:
         inv = 1.0 / max(len(legs), 1)
         steps = en[legs[:-1], legs[1:]]  # the route's own legs, in order
         mce = self.min_charger_energy
-        for j in range(len(acts)):
-            if is_e[j]:
-                a_feat[j, 8], a_feat[j, 9] = (eb[j] - bmin) / cap, 1.0
-                continue
+        a_feat[is_e, 8], a_feat[is_e, 9] = (eb[is_e] - bmin) / cap, 1.0
+        rows = np.flatnonzero(~is_e & ~is_d)  # stations and charges: the whole rest of the route from the target
+        if len(rows) and len(legs):
+            drive = en[tgt[rows], legs[0]][:, None] + np.concatenate(([0.0], np.cumsum(steps)))[None, :]
+            room = (eb[rows] - bmin)[:, None]
+            a_feat[rows, 8] = (room[:, 0] - alpha * drive[:, -1]) / cap
+            tail = mce[legs].copy()
+            tail[-1] = 0.0
+            short = alpha * (drive + tail[None, :]) >= room
+            a_feat[rows, 9] = np.where(short.any(axis=1), short.argmax(axis=1), len(legs)) * inv
+        elif len(rows):
+            a_feat[rows, 8], a_feat[rows, 9] = (eb[rows] - bmin) / cap, 0.0
+        for j in np.flatnonzero(is_d):
             u = int(tgt[j])
-            if not is_d[j]:
-                rest, inner = legs, steps
-            elif len(legs) and legs[0] == u:
+            if len(legs) and legs[0] == u:
                 rest, inner = legs[1:], steps[1:]
             else:  # a flexible truck's delivery out of the expected order: the order without it
                 rest = legs[legs != u]
