@@ -16,6 +16,7 @@ whole recipe of a shipped checkpoint.
 from __future__ import annotations
 
 import csv
+import hashlib
 import math
 import os
 import time
@@ -81,7 +82,9 @@ def _better(m: dict, best: dict | None) -> bool:
 def _plan_one(job: tuple[str, str, int, float, str | None]) -> tuple[int, Plan]:
     """Plan training seed `seed` (a worker process); with a cache folder, read or write its plan."""
     network, setting, seed, limit, cache = job
-    path = Path(cache) / f"{setting}-{seed}.json" if cache else None
+    # the file name carries what made the plan, so that a cache is never read for another planner
+    made_by = hashlib.sha1(f"{Path(network).resolve() if Path(network).exists() else network}|{limit!r}".encode())
+    path = Path(cache) / f"{setting}-{seed}-{made_by.hexdigest()[:12]}.json" if cache else None
     if path is not None and path.exists():
         return seed, Plan.load(path)
     plan = plan_scenario(ScenarioSource(network, [Setting.parse(setting)]).make(seed), {"time_limit": limit})
@@ -92,7 +95,7 @@ def _plan_one(job: tuple[str, str, int, float, str | None]) -> tuple[int, Plan]:
 
 def plan_training_seeds(recipe: BCRecipe, workers: int = 1, cache: str | os.PathLike | None = None) -> dict[int, Plan]:
     """The expert's plans of the recipe's training seeds, planned by `workers` processes; a cache
-    folder keeps them (by setting and seed, so only a recipe with the same planner may share it)."""
+    folder keeps them by setting, seed, network and planner time limit."""
     seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
     if cache is not None:
         try:

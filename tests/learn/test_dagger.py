@@ -94,3 +94,17 @@ def test_imitate_refuses_what_it_cannot_do(tmp_path):
     (tmp_path / "afile").write_text("x")
     assert main(base + ["--setting", "2T3S", "--plan-cache", str(tmp_path / "afile")]) == 2
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_the_plan_cache_is_read_only_for_the_same_planner(tmp_path):
+    from etruck_opt.learn.bc_train import BCRecipe, plan_training_seeds
+
+    cache = tmp_path / "plans"
+    a = plan_training_seeds(BCRecipe(setting="2T3S", network="synthetic", train_scenarios=1,
+                                     planner_time_limit_s=5.0), cache=cache)
+    again = plan_training_seeds(BCRecipe(setting="2T3S", network="synthetic", train_scenarios=1,
+                                         planner_time_limit_s=5.0), cache=cache)
+    assert len(list(cache.iterdir())) == 1 and list(a) == list(again)
+    plan_training_seeds(BCRecipe(setting="2T3S", network="synthetic", train_scenarios=1,
+                                 planner_time_limit_s=6.0), cache=cache)
+    assert len(list(cache.iterdir())) == 2  # another time limit: planned again, not read
