@@ -16,47 +16,26 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..instance import Instance
-from ..policies.base import Decision
 from ..policies.milp_replan import MilpReplan
 from ..sim.engine import Simulator
-from .charge_menu import take
 from .graph_net import GraphActorCritic
-from .graph_obs import GraphBuilder
-from .imitation import ActionSetExpert, Demonstrations
+from .imitation import ActionSetExpert, Demonstrations, record_episode
 from .numpy_actor import NumpyActor
 
 
 def label_on_policy(model: GraphActorCritic, make: Callable[[int], Instance], seeds: Sequence[int],
                     beta: float = 0.0, expert_time_limit: float = 10.0, seed: int = 0) -> Demonstrations:
     """One DAgger round: the greedy network (the expert with probability `beta`) drives scenarios
-    `seeds`; every decision with a choice is recorded with the expert's slot."""
+    `seeds`; every decision with a choice is recorded with the expert's slot (`record_episode`)."""
     actor = NumpyActor(model.eval())
-    need = model.cfg.need_charges
     rng = np.random.default_rng(seed)
     out = Demonstrations()
+
+    def network(g) -> int:
+        return int(g.actions[int(actor.logits(g).argmax())])
+
     for s in seeds:
-        sim = Simulator(make(s))
-        sim.reset(s)
-        expert = ActionSetExpert(MilpReplan(time_limit=expert_time_limit, seed=int(s)), need)
-        expert.reset(sim, s)
-        builder = GraphBuilder(sim, need)
-        while not sim.done:
-            g = builder.build()
-            a = int(g.actions[0])
-            if len(g.actions) > 1:
-                d = Decision(sim)
-                fell_back = expert.deviations
-                e = expert.act(d)
-                if isinstance(e, tuple):  # a charge-to-need candidate
-                    e = sim.space.n + g.need_h.index(e[1])
-                slot = np.flatnonzero(g.actions == e)
-                if expert.deviations == fell_back and len(slot):
-                    out.graphs.append(g)
-                    out.slots.append(int(slot[0]))
-                a = e if rng.random() < beta else int(g.actions[int(actor.logits(g).argmax())])
-            take(sim, a, g.need_h)
-        out.episodes += 1
-        for k in out.stats.__dataclass_fields__:
-            setattr(out.stats, k, getattr(out.stats, k) + getattr(expert.stats, k))
+        expert = ActionSetExpert(MilpReplan(time_limit=expert_time_limit, seed=int(s)), model.cfg.need_charges)
+        record_episode(Simulator(make(s)), expert, s, out=out, driver=network, beta=beta, rng=rng)
     model.train()
     return out

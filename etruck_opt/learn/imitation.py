@@ -193,30 +193,48 @@ def covers(plan: Plan, inst: Instance) -> bool:
 
 
 def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations | None = None,
-                   charge_noise: float = 0.0) -> tuple[Demonstrations, Any]:
-    """Run one episode with the expert and record (graph, expert slot) at every decision with a
-    choice; with `charge_noise` > 0 a charge is executed one listed duration shorter or longer
-    with that probability (the label stays the expert's)."""
+                   charge_noise: float = 0.0, driver: Callable[[StateGraph], int] | None = None,
+                   beta: float = 0.0, rng: np.random.Generator | None = None) -> tuple[Demonstrations, Any]:
+    """Run one episode and record (graph, expert slot) at every decision with a choice.
+
+    Without `driver` the expert acts; with `charge_noise` > 0 a charge is executed one listed
+    duration shorter or longer with that probability (the label stays the expert's). With `driver`
+    (DAgger: the network, a function of the state graph) the driver acts, or the expert with
+    probability `beta`; the expert is asked only where there is a choice, and a decision where it
+    fell back (its `deviations` grew) is executed but not labelled."""
     out = out if out is not None else Demonstrations()
     sim.reset(seed)
     expert.reset(sim, seed)
-    rng = np.random.default_rng(seed)
+    rng = rng if rng is not None else np.random.default_rng(seed)
     builder = GraphBuilder(sim, getattr(expert, "need_charges", 0))
     sp = sim.space
     c0 = sp.charge0
     while not sim.done:
-        d = Decision(sim)
-        a = expert.act(d)
-        g = builder.build() if len(d.actions) > 1 or isinstance(a, tuple) else None
+        label = True
+        if driver is None:
+            d = Decision(sim)
+            a = expert.act(d)
+            g = builder.build() if len(d.actions) > 1 or isinstance(a, tuple) else None
+        else:
+            g = builder.build()
+            if len(g.actions) < 2:
+                take(sim, int(g.actions[0]), g.need_h)
+                continue
+            d = Decision(sim)
+            fell_back = expert.deviations
+            a = expert.act(d)
+            label = expert.deviations == fell_back
         if isinstance(a, tuple) and a[0] == "charge" and g is not None and a[1] in g.need_h:
             a = sp.n + g.need_h.index(a[1])
         elif a not in d.actions:
             raise ValueError(f"the expert chose {a!r}, not one of the feasible actions {d.actions}")
         slot = np.flatnonzero(g.actions == a) if g is not None and len(g.actions) > 1 else ()
-        if len(slot):  # (an expert's action the menu leaves out, a repeated station, is not a label)
+        if label and len(slot):  # (an expert's action the menu leaves out, a repeated station, is not a label)
             out.graphs.append(g)
             out.slots.append(int(slot[0]))
-        if charge_noise > 0 and c0 <= a < sp.n and rng.random() < charge_noise:
+        if driver is not None:
+            a = a if rng.random() < beta else driver(g)
+        elif charge_noise > 0 and c0 <= a < sp.n and rng.random() < charge_noise:
             alt = [b for b in (a - 1, a + 1) if b in d.actions]
             a = alt[int(rng.integers(len(alt)))] if alt else a
         take(sim, a, g.need_h if g is not None else ())
