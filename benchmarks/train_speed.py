@@ -61,7 +61,7 @@ def inference_latency(source: ScenarioSource, policy: GraphPPOPolicy, episodes: 
         sim = Simulator(source.make(s))
         sim.reset(s)
         policy.reset(sim, s)
-        gb = GraphBuilder(sim, policy.model.cfg.need_charges)
+        gb = GraphBuilder.for_net(sim, policy.model.cfg)
         while not sim.done:
             t0 = time.perf_counter()
             a = policy.act(Decision(sim))

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 
 
 # NetConfig's defaults (learn/graph_net.py imports torch, the parser must not); a test keeps them equal
-NET_DEFAULTS = {"hidden": 48, "layers": 2, "need_charges": 0}
+NET_DEFAULTS = {"hidden": 48, "layers": 2, "need_charges": 0, "station_features": False}
 
 
 def register(sub) -> None:
@@ -83,6 +83,9 @@ def register(sub) -> None:
     g.add_argument("--need-charges", type=nonneg_int, default=NET_DEFAULTS["need_charges"],
                    help="charge-to-need candidates (enough for the next 1..K deliveries and for the whole route) "
                         "beside the listed durations; 0: the paper's menu")
+    g.add_argument("--station-features", action="store_true", default=NET_DEFAULTS["station_features"],
+                   help="give each station action its detour (hours beyond driving straight on) and the wait "
+                        "for a port expected on arrival")
     g.add_argument("--eval-every", type=positive_int, default=c.eval_every,
                    help="steps between validations / checkpoints")
     g.add_argument("--eval-scenarios", type=nonneg_int, default=c.eval_scenarios,
@@ -136,7 +139,8 @@ def _imitate(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | N
     recipe = BCRecipe(setting=args.setting, network=args.network, train_scenarios=args.expert_scenarios,
                       planner_time_limit_s=args.planner_time_limit, seed=args.seed, dagger_rounds=args.dagger_rounds,
                       bc=BCConfig(epochs=args.bc_epochs, minibatch=64, seed=args.seed),
-                      net=NetConfig(hidden=args.hidden, layers=args.layers, need_charges=args.need_charges))
+                      net=NetConfig(hidden=args.hidden, layers=args.layers, need_charges=args.need_charges,
+                                    station_features=args.station_features))
     log = None if args.quiet else (lambda line: sys.stderr.write(line + "\n"))
     card = imitate_then_finetune(recipe, out, args.steps, min(8192, args.steps // 4), workers=args.plan_workers,
                                  plan_cache=args.plan_cache,
@@ -165,7 +169,8 @@ def _train_graphppo(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluat
         cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
         net = NetConfig()
         net = replace(net, **{k: v for k, v in {"hidden": args.hidden, "layers": args.layers,
-                                   "need_charges": args.need_charges}.items() if v is not None})
+                                   "need_charges": args.need_charges,
+                                   "station_features": args.station_features}.items() if v is not None})
         tr = GraphPPOTrainer(source, args.seed, cfg, net, out, args.log, args.quiet, threads=args.threads)
     tr.train(args.steps)
     model_state = {k: v.clone() for k, v in tr.model.state_dict().items()}

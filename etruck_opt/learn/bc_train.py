@@ -129,10 +129,11 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
         planner = {"time_limit": recipe.planner_time_limit_s}
         plans = dict(plans or {})
         k = recipe.net.need_charges
-        demos = collect_demonstrations(make, seeds, planner, plans=plans, need_charges=k)
+        sf = recipe.net.station_features
+        demos = collect_demonstrations(make, seeds, planner, plans=plans, need_charges=k, station_features=sf)
         for _ in range(recipe.noisy_passes):
             demos.extend(collect_demonstrations(make, seeds, planner, plans=plans, charge_noise=recipe.charge_noise,
-                                                need_charges=k))
+                                                need_charges=k, station_features=sf))
     train, val = demos.split(recipe.holdout, seed=recipe.seed)
     model = new_model(recipe.seed, recipe.net)
     opt = torch.optim.Adam(model.parameters(), lr=recipe.bc.lr, weight_decay=recipe.bc.weight_decay)

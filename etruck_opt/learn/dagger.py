@@ -36,6 +36,7 @@ def label_on_policy(model: GraphActorCritic, make: Callable[[int], Instance], se
 
     for s in seeds:
         expert = ActionSetExpert(MilpReplan(time_limit=expert_time_limit, seed=int(s)), model.cfg.need_charges)
-        record_episode(Simulator(make(s)), expert, s, out=out, driver=network, beta=beta, rng=rng)
+        record_episode(Simulator(make(s)), expert, s, out=out, driver=network, beta=beta, rng=rng,
+                       station_features=model.cfg.station_features)
     model.train()
     return out

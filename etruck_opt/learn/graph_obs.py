@@ -24,7 +24,11 @@ offered again (while another action is: a second visit between two stops is neve
 an untrained state can cycle between two stations), and every action gets ROUTE_FEATURES more: the energy it
 leaves above the α-level of the whole rest of the route from its target, and the share of the
 remaining stops that energy reaches without a charge, each with a station in reach after it (what
-tells a charge that suffices from one that does not); k = 0 is the paper's menu.
+tells a charge that suffices from one that does not); k = 0 is the paper's menu. With
+`station_features`, every action gets STATION_FEATURES more, non-zero for a drive to a station: its
+detour (hours beyond driving straight to the next goal) and the wait for a port it can expect on
+arrival (from the charges under way and the queue there), what tells a station on the way and free
+from one off the way or taken.
 
 `collate(graphs)` stacks many graphs into one `GraphBatch` of torch tensors (one forward per PPO
 step for all environments); node indices are offset per graph, actions padded per graph.
@@ -66,6 +70,7 @@ CHARGER_FEATURES = 9
 EDGE_FEATURES = 4
 ACTION_FEATURES = 8
 ROUTE_FEATURES = 2  # appended to the action features on a menu with charge-to-need candidates
+STATION_FEATURES = 2  # appended after them with `station_features`: a station's detour and expected wait
 GLOBAL_FEATURES = 6
 
 TIME_SCALE_H = 10.0  # travel times are divided by this
@@ -153,6 +158,11 @@ class _Static:
 _STATIC_CACHE: dict[tuple, _Static] = {}
 
 
+def action_width(need_charges: int = 0, station_features: bool = False) -> int:
+    """The number of features of an action node."""
+    return ACTION_FEATURES + (ROUTE_FEATURES if need_charges > 0 else 0) + (STATION_FEATURES if station_features else 0)
+
+
 def _static(sim: Simulator) -> _Static:
     key = (id(sim.instance.network), tuple(sim.charger_node))
     st = _STATIC_CACHE.get(key)
@@ -167,9 +177,11 @@ def _static(sim: Simulator) -> _Static:
 class GraphBuilder:
     """Builds the StateGraph of the current decision of one simulator (numpy, no pairwise loops)."""
 
-    def __init__(self, sim: Simulator, need_charges: int = 0):
+    def __init__(self, sim: Simulator, need_charges: int = 0, station_features: bool = False):
         self.sim = sim
         self.need_charges = need_charges
+        self.station_features = station_features
+        self.width = action_width(need_charges, station_features)
         self.st = _static(sim)
         inst = sim.instance
         self.cap = np.asarray(sim.cap, dtype=np.float64)
@@ -203,6 +215,12 @@ class GraphBuilder:
         if C:
             ec[self.st.cn, np.arange(C)] = np.inf
         self.min_charger_energy = ec.min(axis=1)
+
+
+    @classmethod
+    def for_net(cls, sim: Simulator, net) -> "GraphBuilder":
+        """The builder of the observation a network of config `net` (a `NetConfig`) reads."""
+        return cls(sim, net.need_charges, net.station_features)
 
     def _pair(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Edge features [τ_uv, e_uv, τ_vu, e_vu] (scaled, clipped) for node-index arrays u → v."""
@@ -406,7 +424,7 @@ class GraphBuilder:
                 eb = np.concatenate((eb, [e for _, e in cand]))
                 et = np.concatenate((et, [sim.t + h for h in need_h]))
         A = len(acts)
-        a_feat = np.zeros((A, ACTION_FEATURES + (ROUTE_FEATURES if self.need_charges > 0 else 0)), dtype=np.float32)
+        a_feat = np.zeros((A, self.width), dtype=np.float32)
         a_type = np.zeros(A, dtype=np.int64)
         a_idx = np.zeros(A, dtype=np.int64)
         if A == 0 or i_act < 0:
@@ -470,7 +488,29 @@ class GraphBuilder:
         a_feat[:, 7] = (eb - bmin - need) / cap
         if self.need_charges > 0:
             self._route_features(a_feat, i_act, acts, tgt, eb, is_d, is_e)
+        if self.station_features and is_c.any():
+            # a station's detour (hours beyond driving straight to the next goal) and its expected wait
+            col, g = self.width - STATION_FEATURES, np.where(has_goal, nxt_goal, tgt)[is_c]
+            s_c = tgt[is_c]
+            a_feat[is_c, col] = (st.tau[n_here, s_c] + st.tau[s_c, g] - st.tau[n_here, g]) * (1.0 / TIME_SCALE_H)
+            a_feat[is_c, col + 1] = np.maximum(0.0, self._port_free_at()[acts[is_c]] - et[is_c]) * (1.0 / TIME_SCALE_H)
         return a_feat, a_type, a_idx, acts, need_h
+
+    def _port_free_at(self) -> np.ndarray:
+        """Per station, when a truck arriving now would get a port: now while one is free after the
+        queue, else the charging end that frees one for it (the queued trucks' own charges are not
+        known yet, so this is a lower bound on the wait)."""
+        sim = self.sim
+        free = np.full(self.C, sim.t)
+        full = [k for k in range(self.C) if sim.in_use[k] + len(sim.queue[k]) >= sim.ports[k]]
+        if full:
+            status, port = np.asarray(sim.status), np.asarray(sim.port)
+            ends_all = np.asarray(sim.act_end, dtype=np.float64)
+            for k in full:
+                ends = np.sort(ends_all[(status == CHARGING) & (port == k)])
+                if len(ends):
+                    free[k] = ends[min(sim.in_use[k] + len(sim.queue[k]) - sim.ports[k], len(ends) - 1)]
+        return free
 
     def _route_features(self, a_feat, i, acts, tgt, eb, is_d, is_e) -> None:
         """Columns 8, 9: (b − b_min − α·E_rest) / cap, and the share of the remaining stops that b

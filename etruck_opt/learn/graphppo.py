@@ -64,10 +64,10 @@ class TrainState:
 class _Env:
     """One simulator plus the bookkeeping of the decision chains of its current episode."""
 
-    def __init__(self, source: ScenarioSource, rng: np.random.Generator, need_charges: int = 0):
+    def __init__(self, source: ScenarioSource, rng: np.random.Generator, net: NetConfig):
         self.source = source
         self.rng = rng
-        self.need_charges = need_charges
+        self.net = net
         self.sim: Simulator | None = None
         self.steps = 0  # decisions in the current rollout
         self.reset()
@@ -78,7 +78,7 @@ class _Env:
         inst = self.source.make(seed, k)
         self.sim = Simulator(inst)
         self.sim.reset(seed)
-        self.builder = GraphBuilder(self.sim, self.need_charges)
+        self.builder = GraphBuilder.for_net(self.sim, self.net)
         sim = self.sim
         self.w = (sim.w_del, sim.w_time, sim.w_fail)
         # truck → (buffer index of its last decision, its cumulative reward then)
@@ -154,7 +154,7 @@ def _evaluate_model(model: GraphActorCritic, make: Callable[[int], Instance], se
         for j in chunk:
             sim = Simulator(make(seeds[j]))
             sim.reset(seeds[j])
-            sims[j], builders[j], spent[j] = sim, GraphBuilder(sim, model.cfg.need_charges), 0.0
+            sims[j], builders[j], spent[j] = sim, GraphBuilder.for_net(sim, model.cfg), 0.0
         live = [j for j in chunk if not sims[j].done]
         while live:
             t0 = time.perf_counter()
@@ -280,7 +280,7 @@ class GraphPPOTrainer:
         cfg = self.cfg
         if self._envs is None:
             self._envs = [_Env(self.source, np.random.default_rng(self.rng.integers(2**63)),
-                               self.model.cfg.need_charges) for _ in range(cfg.n_envs)]
+                               self.model.cfg) for _ in range(cfg.n_envs)]
         envs = self._envs
         per_env = cfg.n_steps
         if left is not None and left < cfg.n_envs * cfg.n_steps:

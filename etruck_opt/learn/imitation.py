@@ -194,19 +194,21 @@ def covers(plan: Plan, inst: Instance) -> bool:
 
 def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations | None = None,
                    charge_noise: float = 0.0, driver: Callable[[StateGraph], int] | None = None,
-                   beta: float = 0.0, rng: np.random.Generator | None = None) -> tuple[Demonstrations, Any]:
+                   beta: float = 0.0, rng: np.random.Generator | None = None,
+                   station_features: bool = False) -> tuple[Demonstrations, Any]:
     """Run one episode and record (graph, expert slot) at every decision with a choice.
 
     Without `driver` the expert acts; with `charge_noise` > 0 a charge is executed one listed
     duration shorter or longer with that probability (the label stays the expert's). With `driver`
     (DAgger: the network, a function of the state graph) the driver acts, or the expert with
     probability `beta`; the expert is asked only where there is a choice, and a decision where it
-    fell back (its `deviations` grew) is executed but not labelled."""
+    fell back (its `deviations` grew) is executed but not labelled. The graphs are those of a network
+    with the expert's `need_charges` menu and `station_features`."""
     out = out if out is not None else Demonstrations()
     sim.reset(seed)
     expert.reset(sim, seed)
     rng = rng if rng is not None else np.random.default_rng(seed)
-    builder = GraphBuilder(sim, getattr(expert, "need_charges", 0))
+    builder = GraphBuilder(sim, getattr(expert, "need_charges", 0), station_features)
     sp = sim.space
     c0 = sp.charge0
     while not sim.done:
@@ -248,7 +250,8 @@ def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations |
 
 def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int], planner: dict | None = None,
                            deterministic: bool | None = None, plans: dict[int, Plan] | None = None,
-                           charge_noise: float = 0.0, need_charges: int = 0) -> Demonstrations:
+                           charge_noise: float = 0.0, need_charges: int = 0,
+                           station_features: bool = False) -> Demonstrations:
     """Plan every scenario of `seeds` (instance make(seed)) and record the expert's decisions
     (`need_charges`: the charge-to-need candidates on the expert's and the network's menu).
 
@@ -267,7 +270,7 @@ def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int]
             data.skipped += 1
             continue
         record_episode(Simulator(inst, deterministic=deterministic), ActionSetFollower(plan, need_charges), s, out=data,
-                       charge_noise=charge_noise)
+                       charge_noise=charge_noise, station_features=station_features)
     return data
 
 

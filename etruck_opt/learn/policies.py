@@ -170,7 +170,7 @@ class GraphPPOPolicy:
             from .graph_obs import GraphBuilder
 
             self._sim, self._inst = sim, sim.instance
-            self.builder = GraphBuilder(sim, self.model.cfg.need_charges)
+            self.builder = GraphBuilder.for_net(sim, self.model.cfg)
 
     def distribution(self, sim: Any) -> dict[int, float]:
         """π(a | s) over the feasible actions of the current decision."""
