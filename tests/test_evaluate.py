@@ -82,6 +82,32 @@ def test_resume_refuses_a_different_evaluation(tmp_path):
         evaluate("1T1S", "heuristic", scenarios=1, output=out, progress=False, network="synthetic:1")
 
 
+
+def test_a_learned_method_without_a_path_is_fingerprinted_by_the_checkpoints_it_may_load(tmp_path, monkeypatch):
+    """`graphppo` resolves to a shipped checkpoint: replacing one (a new release) must change the
+    rows' fingerprint, or a resumed evaluation would keep the old checkpoint's rows as the new one's."""
+    import shutil
+
+    from etruck_opt.evaluate import method_part
+
+    models = tmp_path / "models"
+    models.mkdir()
+    for name in ("graphppo-10T3S-synthetic", "ppo-10T3S-california"):
+        for ext in (".pt", ".json"):
+            shutil.copy(ROOT / "models" / (name + ext), models / (name + ext))
+    monkeypatch.setenv("ETRUCK_MODELS", str(models))
+    before = method_part("graphppo", "graphppo").fingerprint
+    named = method_part("g", f"graphppo:{models / 'graphppo-10T3S-synthetic.pt'}").fingerprint
+    assert method_part("ppo", "ppo").fingerprint != method_part("ppo:sample", "ppo:sample").fingerprint  # options count
+    shutil.copy(ROOT / "models" / "graphppo-1T20S-synthetic.pt", models / "graphppo-10T3S-synthetic.pt")
+    assert method_part("graphppo", "graphppo").fingerprint != before
+    assert method_part("g", f"graphppo:{models / 'graphppo-10T3S-synthetic.pt'}").fingerprint != named
+    ppo = method_part("ppo", "ppo").fingerprint
+    (models / "graphppo-1T20S-synthetic.pt").write_bytes(b"x")  # no card: not a shipped graphppo checkpoint
+    assert method_part("ppo", "ppo").fingerprint == ppo  # another method's checkpoints do not count
+    assert method_part("heuristic", "heuristic").fingerprint == method_part("heuristic", "heuristic").fingerprint
+
+
 SLOW_POLICY = '''
 import time
 from etruck_opt.policies.heuristic import FleetHeuristic

@@ -246,6 +246,8 @@ def training_text(recipe: BCRecipe, warmup_steps: int) -> str:
     menu = (f"the menu with {recipe.net.need_charges} charge-to-need candidates (etruck_opt.learn.charge_menu)"
             if recipe.net.need_charges > 0 else "the action set")
     text = f"behaviour cloning of the port-aware MILP followed inside {menu} (etruck_opt.learn.imitation, bc_train)"
+    if recipe.net.station_features:
+        text += ", with the station features (a station's detour and expected wait, etruck_opt.learn.graph_obs)"
     if recipe.dagger_rounds:
         text += (f", then {recipe.dagger_rounds} DAgger rounds of {recipe.dagger_scenarios} scenarios labelled by "
                  "milp-replan (etruck_opt.learn.dagger)")

@@ -59,19 +59,26 @@ def instance_key(inst: Any) -> dict | None:
             "trucks": len(inst.trucks), "stops": inst.max_stops}
 
 
-def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, str]:
-    """The shipped checkpoint of `method` that fits `inst` best, and why it was chosen."""
-    cands = []
+LEARNED_METHODS = ("graphppo", "maskppo", "ppo")
+
+
+def shipped_checkpoints(method: str) -> list[tuple[Path, dict]]:
+    """Every shipped checkpoint of `method` (its card names the method), with its card: what
+    `method` without a path may load."""
+    out = []
     for p in sorted(models_dir().glob("*.pt")):
         try:
             card = json.loads(p.with_suffix(".json").read_text())
         except (OSError, json.JSONDecodeError):
             card = None
-        if not card or card.get("method") != method:
-            continue
-        if compatible is not None and not compatible(card):
-            continue
-        cands.append((p, card))
+        if isinstance(card, dict) and card.get("method") == method:
+            out.append((p, card))
+    return out
+
+
+def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, str]:
+    """The shipped checkpoint of `method` that fits `inst` best, and why it was chosen."""
+    cands = [(p, card) for p, card in shipped_checkpoints(method) if compatible is None or compatible(card)]
     if not cands:
         raise InstanceError("--policy", method,
                             f"no shipped {method} checkpoint in {models_dir()} fits; "

@@ -253,7 +253,7 @@ class PortCoupling:
         self.widened: set[int] = set()
         self.repairs_at: dict[int, int] = {}
         self.reprioritised = False
-        self.slotc: dict[int, dict] = {}
+        self._slotc: dict[int, tuple[TruckSpec, dict]] = {}  # truck → (the spec they are of, slot chargers)
         self.dp = None if settings.discrete else Incumbents(ctx, mode, settings.seed)  # DP: continuous charges
         self.heavy = False  # heavy contention: repairs by the DP first (a MILP each would not fit the time)
 
@@ -262,6 +262,15 @@ class PortCoupling:
         """Ordering pairs added to the exact components."""
         return sum(len(p) for p in self.pairs_of.values())
 
+    def slot_chargers(self, t: int) -> dict[tuple[int, int, int], set[int]]:
+        """Truck t's slot chargers (`slot_chargers`) of its current spec: a re-plan may have widened
+        it (`milp_around`), so they are recomputed whenever the spec changed."""
+        spec = self.by_index[t]
+        hit = self._slotc.get(t)
+        if hit is None or hit[0] is not spec:
+            hit = self._slotc[t] = (spec, slot_chargers(self.ctx, spec, self.settings.K))
+        return hit[1]
+
     def members_of(self, comp: int) -> list[int]:
         """The trucks of exact component `comp`."""
         return [t for t, cc in sorted(self.comp_of.items()) if cc == comp]
@@ -269,7 +278,6 @@ class PortCoupling:
     def run(self) -> str:
         """Rounds until no station is over capacity or time is up; "" or an infeasibility reason."""
         ctx, settings = self.ctx, self.settings
-        self.slotc = {t: slot_chargers(ctx, s, settings.K) for t, s in self.by_index.items()}
         while True:
             conflicts = [(c, ts) for c, ts in station_conflicts(ctx, self.sols) if c not in self.given_up]
             if not conflicts:
@@ -312,14 +320,13 @@ class PortCoupling:
                     sp2 = widen(self.ctx, self.by_index[t_], self.mode)
                     if sp2 is not None:
                         self.by_index[t_] = sp2
-                        self.slotc[t_] = slot_chargers(self.ctx, sp2, self.settings.K)
 
     def _merge(self, conflicts: list[tuple[int, set[int]]]) -> tuple[set[int], list[tuple[int, set[int]]]]:
         """Small conflicts merge their trucks into exact components (with ordering pairs); the
         others are left for repair."""
         exact: set[int] = set()
         to_repair: list[tuple[int, set[int]]] = []
-        comp_of, pairs_of, slotc = self.comp_of, self.pairs_of, self.slotc
+        comp_of, pairs_of, slotc = self.comp_of, self.pairs_of, self.slot_chargers
         for c, trucks in conflicts:
             comps = {comp_of[t] for t in trucks}
             size = sum(len(self.members_of(cc)) for cc in comps)
@@ -337,9 +344,9 @@ class PortCoupling:
                         self.comp_res.pop(cj, None)
                 for x_ in range(len(ts)):
                     for y_ in range(x_ + 1, len(ts)):
-                        for su, cs in slotc[ts[x_]].items():
+                        for su, cs in slotc(ts[x_]).items():
                             if c in cs:
-                                for sv, cs2 in slotc[ts[y_]].items():
+                                for sv, cs2 in slotc(ts[y_]).items():
                                     if c in cs2:
                                         pairs_of.setdefault(root, set()).add((c, su, sv))
                 exact.add(root)

@@ -130,3 +130,28 @@ def test_a_window_records_the_last_arrival_of_the_trucks_that_charge_in_it():
     assert fits(sols[1], around_t0) and fits(sol(1, 1.05, 1.4 + 1e-9, 1.8), around_t0)
     assert not fits(sol(1, 1.05, 1.45, 1.85), around_t0)
     assert not fits(sol(1, 0.9, 1.4, 1.8), around_t0)  # it arrived first: it may not wait behind T0
+
+
+def test_the_port_loop_pairs_a_truck_by_the_chargers_of_its_current_options():
+    """A re-plan that widens a truck's options (`milp_around`) changes which chargers its slots may
+    use; the ordering pairs of a later exact component must see the new ones."""
+    import time
+
+    from etruck_opt.solvers.milp.context import Ctx
+    from etruck_opt.solvers.milp.ports import PortCoupling, widen
+    from etruck_opt.solvers.milp.specs import sequential_spec
+    from etruck_opt.solvers.milp.types import Settings
+
+    inst = _queue_at_one_port(3)
+    ctx = Ctx(inst, Settings(time_limit=10))
+    by_index = {t: sequential_spec(ctx, t)[0] for t in range(3)}
+    loop = PortCoupling(ctx, Settings(time_limit=10), by_index, {}, {}, None, time.perf_counter() + 10)
+    c, c2 = (next(k for k, ch in enumerate(inst.chargers) if ch.node == n) for n in ("c", "c2"))
+
+    def chargers(t):
+        return set().union(*loop.slot_chargers(t).values())
+
+    assert c2 not in chargers(0)  # the detour by c2 is dominated: not offered at first
+    by_index[0] = widen(ctx, by_index[0], None)  # what a re-plan around the others does
+    assert {c, c2} <= chargers(0)
+    assert chargers(1) == {c}
