@@ -60,6 +60,7 @@ def instance_key(inst: Any) -> dict | None:
 
 
 LEARNED_METHODS = ("graphppo", "maskppo", "ppo")
+LEG_STATIONS = 2  # the most stations a planner's leg between two stops uses
 
 
 def shipped_checkpoints(method: str) -> list[tuple[Path, dict]]:
@@ -122,11 +123,12 @@ class GraphPPOPolicy:
     """The GraphPPO actor: greedy (argmax) or sampling over the feasible actions only; its logits
     come from a numpy copy of the model's actor weights, taken when the policy is built.
 
-    A checkpoint with the charge-to-need menu has one safety net: a truck that has reached two
-    stations since its last delivery and is still offered only drives to stations (it is lost; the
-    planners never use more than two stations a leg, and the network, off its training states, can
-    cycle until the time limit) takes that decision from `milp-replan`, its MILP re-solved from
-    the realised state. Each such decision counts as a plan deviation of the episode."""
+    A checkpoint with the charge-to-need menu has one safety net: a truck lost between stations
+    (`_cycling`: more stations since its last delivery than a planner's leg uses, or two and only
+    drives to stations offered; the network, off its training states, can cycle until the time
+    limit or until no action is left) takes its decisions from `milp-replan`, its MILP re-solved
+    from the realised state, until its next delivery. Each such decision counts as a plan
+    deviation of the episode."""
 
     name = "graphppo"
 
@@ -158,10 +160,12 @@ class GraphPPOPolicy:
         self._episode_seed = int(seed)
 
     def _cycling(self, sim: Any, i: int) -> bool:
-        """Whether truck i, on at least its second station since its last delivery, still has no
-        way to a stop: only drives to stations are offered (the planners allow two stations a leg)."""
-        c = sim.space.n_chargers
-        return len(sim.stations_since_stop[i]) >= 2 and all(a < c for a in sim.feasible)
+        """Whether truck i is lost between stations: it has reached more stations since its last
+        delivery than any plan uses on a leg (two), or at least two and still has no way to a stop
+        (only drives to stations are offered). Every decision of a lost truck, the charge amounts
+        too, is the re-planner's until the truck reaches its next delivery."""
+        n = len(sim.stations_since_stop[i])
+        return n > LEG_STATIONS or (n >= LEG_STATIONS and all(a < sim.space.n_chargers for a in sim.feasible))
 
     def _escape(self, decision: Decision) -> Any:
         from ..policies.milp_replan import MilpReplan

@@ -291,6 +291,7 @@ def test_a_truck_lost_between_stations_hands_the_decision_to_the_replanner():
     def watched(decision):
         sim, i = decision.sim, decision.truck
         seen_at_escape.append((len(sim.stations_since_stop[i]), all(a < sim.space.n_chargers for a in sim.feasible)))
+        assert decision.sim.port[i] < 0 or len(sim.stations_since_stop[i]) > 2  # a charge only when past a leg
         return escape(decision)
 
     pol._escape = watched
@@ -299,5 +300,5 @@ def test_a_truck_lost_between_stations_hands_the_decision_to_the_replanner():
         m = run_episode(Simulator(_inst(seed, trucks=3, stops=3)), pol, seed)
         deviations += m.plan_deviations
     assert seen_at_escape, "an untrained network gets lost somewhere in these episodes"
-    assert all(n >= 2 and only_stations for n, only_stations in seen_at_escape)
+    assert all(n > 2 or (n == 2 and only_stations) for n, only_stations in seen_at_escape)
     assert deviations == len(seen_at_escape)  # every hand-over is reported
