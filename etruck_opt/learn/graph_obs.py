@@ -216,7 +216,6 @@ class GraphBuilder:
             ec[self.st.cn, np.arange(C)] = np.inf
         self.min_charger_energy = ec.min(axis=1)
 
-
     @classmethod
     def for_net(cls, sim: Simulator, net) -> "GraphBuilder":
         """The builder of the observation a network of config `net` (a `NetConfig`) reads."""
