@@ -98,14 +98,17 @@ def test_a_learned_method_without_a_path_is_fingerprinted_by_the_checkpoints_it_
     monkeypatch.setenv("ETRUCK_MODELS", str(models))
     before = method_part("graphppo", "graphppo").fingerprint
     named = method_part("g", f"graphppo:{models / 'graphppo-10T3S-synthetic.pt'}").fingerprint
-    assert method_part("ppo", "ppo").fingerprint != method_part("ppo:sample", "ppo:sample").fingerprint  # options count
+    ppo, heuristic = method_part("ppo", "ppo").fingerprint, method_part("heuristic", "heuristic").fingerprint
+    assert ppo != method_part("ppo:sample", "ppo:sample").fingerprint  # options count
     shutil.copy(ROOT / "models" / "graphppo-1T20S-synthetic.pt", models / "graphppo-10T3S-synthetic.pt")
-    assert method_part("graphppo", "graphppo").fingerprint != before
+    replaced = method_part("graphppo", "graphppo").fingerprint
+    assert replaced != before
     assert method_part("g", f"graphppo:{models / 'graphppo-10T3S-synthetic.pt'}").fingerprint != named
-    ppo = method_part("ppo", "ppo").fingerprint
-    (models / "graphppo-1T20S-synthetic.pt").write_bytes(b"x")  # no card: not a shipped graphppo checkpoint
-    assert method_part("ppo", "ppo").fingerprint == ppo  # another method's checkpoints do not count
-    assert method_part("heuristic", "heuristic").fingerprint == method_part("heuristic", "heuristic").fingerprint
+    # another method's checkpoints, and methods that load none, do not count
+    assert method_part("ppo", "ppo").fingerprint == ppo
+    assert method_part("heuristic", "heuristic").fingerprint == heuristic
+    (models / "graphppo-extra.pt").write_bytes(b"x")  # no card beside it: not a shipped checkpoint
+    assert method_part("graphppo", "graphppo").fingerprint == replaced
 
 
 SLOW_POLICY = '''
