@@ -128,12 +128,10 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
         seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
         planner = {"time_limit": recipe.planner_time_limit_s}
         plans = dict(plans or {})
-        k = recipe.net.need_charges
-        sf = recipe.net.station_features
-        demos = collect_demonstrations(make, seeds, planner, plans=plans, need_charges=k, station_features=sf)
+        demos = collect_demonstrations(make, seeds, planner, plans=plans, net=recipe.net)
         for _ in range(recipe.noisy_passes):
             demos.extend(collect_demonstrations(make, seeds, planner, plans=plans, charge_noise=recipe.charge_noise,
-                                                need_charges=k, station_features=sf))
+                                                net=recipe.net))
     train, val = demos.split(recipe.holdout, seed=recipe.seed)
     model = new_model(recipe.seed, recipe.net)
     opt = torch.optim.Adam(model.parameters(), lr=recipe.bc.lr, weight_decay=recipe.bc.weight_decay)
@@ -248,6 +246,8 @@ def training_text(recipe: BCRecipe, warmup_steps: int) -> str:
     text = f"behaviour cloning of the port-aware MILP followed inside {menu} (etruck_opt.learn.imitation, bc_train)"
     if recipe.net.station_features:
         text += ", with the station features (a station's detour and expected wait, etruck_opt.learn.graph_obs)"
+    if recipe.net.tour_features:
+        text += ", with the tour feature (a delivery's regret against a reference tour, etruck_opt.learn.graph_obs)"
     if recipe.dagger_rounds:
         text += (f", then {recipe.dagger_rounds} DAgger rounds of {recipe.dagger_scenarios} scenarios labelled by "
                  "milp-replan (etruck_opt.learn.dagger)")

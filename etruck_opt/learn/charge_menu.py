@@ -12,23 +12,46 @@ delivery to be offered). A candidate that asks no charge, or as much as a full b
 
 A candidate is executed with `Simulator.step_charge(hours)`; in a policy's action list it has the
 id `space.n + j` (past the simulator's action ids), its hours in `StateGraph.need_h[j]`.
+
+The route a flexible truck is expected to drive is nearest-neighbour from where it is, or, with
+`tour` (a network with the tour feature), its remaining deliveries in the order of a reference
+tour (`reference_tour`), which on California 1T20S is about as short as the MILP's order, where
+nearest neighbour is much longer (docs/benchmarks.md).
 """
 from __future__ import annotations
 
 from typing import Any
 
 from ..sim.actions import feasible_actions
+from ..solvers.heuristics.tsp import nearest_neighbour, or_opt, two_opt
 
 _MARGIN_KWH = 1e-6  # above the α-level, so that the simulator's strict test α·e < b − b_min holds
 _SAME_H = 1e-3  # candidates closer than this are one
 
 
-def route_order(sim: Any, i: int) -> list[int]:
+def reference_tour(sim: Any, i: int) -> list[int]:
+    """Truck i's deliveries in a short tour from its start to its end by travel time (nearest
+    neighbour, 2-opt, or-opt, 2-opt). It depends on the instance alone: made once per simulator."""
+    tours = sim.__dict__.setdefault("_reference_tours", {})
+    tour = tours.get(i)
+    if tour is None:
+        m, start = sim.tau, sim.start_node[i]
+        end = sim.end_node[i] if sim.end_node[i] >= 0 else None
+        tour = two_opt(m, start, nearest_neighbour(m, start, sim.stops[i]), end)
+        tour = tours[i] = two_opt(m, start, or_opt(m, start, tour, end), end)
+    return tour
+
+
+def route_order(sim: Any, i: int, tour: bool = False) -> list[int]:
     """Truck i's remaining deliveries in the order it is expected to serve them: the listed order
-    (sequential), or nearest-neighbour by travel time from where it is (flexible)."""
+    (sequential); flexible: nearest-neighbour by travel time from where it is, or with `tour` the
+    order of its reference tour."""
     rem = list(sim.remaining[i])
     if not sim.flexible[i] or len(rem) < 2:
         return rem
+    if tour:
+        left = set(rem)
+        return [v for v in reference_tour(sim, i) if v in left]
     out, here, tau = [], sim.node[i], sim.tau
     while rem:
         v = min(rem, key=tau[here].__getitem__)
@@ -38,9 +61,9 @@ def route_order(sim: Any, i: int) -> list[int]:
     return out
 
 
-def need_charges(sim: Any, i: int, k_max: int) -> list[tuple[float, float]]:
-    """(hours, energy after) of truck i's charge-to-need candidates now; [] unless charging is
-    feasible for it (it holds a port and has not just charged)."""
+def need_charges(sim: Any, i: int, k_max: int, tour: bool = False) -> list[tuple[float, float]]:
+    """(hours, energy after) of truck i's charge-to-need candidates now, along `route_order(sim, i,
+    tour)`; [] unless charging is feasible for it (it holds a port and has not just charged)."""
     if k_max <= 0 or sim.port[i] < 0 or sim.just_charged[i]:
         return []
     b, cap = sim.energy[i], sim.cap[i]
@@ -53,7 +76,7 @@ def need_charges(sim: Any, i: int, k_max: int) -> list[tuple[float, float]]:
     table = sim.tables[i][sim.port[i]]
     t0 = table.time_from_empty(b)
     en, alpha, bmin = sim.en, sim.alpha, sim.bmin[i]
-    order = route_order(sim, i)
+    order = route_order(sim, i, tour)
     end = sim.end_node[i]
     cnode = sim.charger_node
     out: list[tuple[float, float]] = []

@@ -63,6 +63,7 @@ class NetConfig:
     critic_hidden: int = 256
     need_charges: int = 0   # charge-to-need candidates on the action menu (`charge_menu`); 0 = the paper's
     station_features: bool = False  # a station action's detour and expected wait (`graph_obs`)
+    tour_features: bool = False  # a flexible truck's delivery action's tour regret (`graph_obs`)
 
     def to_dict(self) -> dict:
         """The sizes as a plain dict (stored in checkpoints)."""
@@ -126,7 +127,7 @@ class GraphActorCritic(nn.Module):
         self.glob = nn.Linear(GLOBAL_FEATURES, H)
         S = 5 * H
         self.critic = nn.Sequential(nn.Linear(S, cfg.critic_hidden), nn.ReLU(), nn.Linear(cfg.critic_hidden, 1))
-        self.a_in = nn.Linear(action_width(cfg.need_charges, cfg.station_features), H)
+        self.a_in = nn.Linear(action_width(cfg.need_charges, cfg.station_features, cfg.tour_features), H)
         self.a_tgt = nn.Linear(H, H, bias=False)
         self.a_ctx = nn.Linear(S, H, bias=False)
         self.a_self = nn.ModuleList([nn.Linear(H, H) for _ in range(cfg.action_layers)])

@@ -28,7 +28,11 @@ tells a charge that suffices from one that does not); k = 0 is the paper's menu.
 `station_features`, every action gets STATION_FEATURES more, non-zero for a drive to a station: its
 detour (hours beyond driving straight to the next goal) and the wait for a port it can expect on
 arrival (from the charges under way and the queue there), what tells a station on the way and free
-from one off the way or taken.
+from one off the way or taken. With `tour_features`, every action gets TOUR_FEATURES more, non-zero
+for a flexible truck's drive to a delivery: how many hours longer the rest of its tour gets when that
+delivery comes next and the others follow its reference tour (`charge_menu.reference_tour`),
+against the best delivery offered; the route features and the charge-to-need candidates then follow
+that tour too, instead of nearest neighbour.
 
 `collate(graphs)` stacks many graphs into one `GraphBatch` of torch tensors (one forward per PPO
 step for all environments); node indices are offset per graph, actions padded per graph.
@@ -42,7 +46,7 @@ import numpy as np
 import torch
 
 from ..sim.engine import CHARGING, DONE, FAILED, PENDING, ROUTING, UNLOADING, WAITING, Simulator
-from .charge_menu import need_charges, route_order
+from .charge_menu import need_charges, reference_tour, route_order
 
 NODE_TYPES = ("truck", "delivery", "charger")
 # (name, sender type, receiver type)
@@ -71,6 +75,7 @@ EDGE_FEATURES = 4
 ACTION_FEATURES = 8
 ROUTE_FEATURES = 2  # appended to the action features on a menu with charge-to-need candidates
 STATION_FEATURES = 2  # appended after them with `station_features`: a station's detour and expected wait
+TOUR_FEATURES = 1  # appended last with `tour_features`: a delivery's tour regret (flexible order)
 GLOBAL_FEATURES = 6
 
 TIME_SCALE_H = 10.0  # travel times are divided by this
@@ -158,9 +163,10 @@ class _Static:
 _STATIC_CACHE: dict[tuple, _Static] = {}
 
 
-def action_width(need_charges: int = 0, station_features: bool = False) -> int:
+def action_width(need_charges: int = 0, station_features: bool = False, tour_features: bool = False) -> int:
     """The number of features of an action node."""
-    return ACTION_FEATURES + (ROUTE_FEATURES if need_charges > 0 else 0) + (STATION_FEATURES if station_features else 0)
+    return (ACTION_FEATURES + (ROUTE_FEATURES if need_charges > 0 else 0)
+            + (STATION_FEATURES if station_features else 0) + (TOUR_FEATURES if tour_features else 0))
 
 
 def _static(sim: Simulator) -> _Static:
@@ -177,11 +183,13 @@ def _static(sim: Simulator) -> _Static:
 class GraphBuilder:
     """Builds the StateGraph of the current decision of one simulator (numpy, no pairwise loops)."""
 
-    def __init__(self, sim: Simulator, need_charges: int = 0, station_features: bool = False):
+    def __init__(self, sim: Simulator, need_charges: int = 0, station_features: bool = False,
+                 tour_features: bool = False):
         self.sim = sim
         self.need_charges = need_charges
         self.station_features = station_features
-        self.width = action_width(need_charges, station_features)
+        self.tour_features = tour_features
+        self.width = action_width(need_charges, station_features, tour_features)
         self.st = _static(sim)
         inst = sim.instance
         self.cap = np.asarray(sim.cap, dtype=np.float64)
@@ -219,7 +227,7 @@ class GraphBuilder:
     @classmethod
     def for_net(cls, sim: Simulator, net) -> "GraphBuilder":
         """The builder of the observation a network of config `net` (a `NetConfig`) reads."""
-        return cls(sim, net.need_charges, net.station_features)
+        return cls(sim, net.need_charges, net.station_features, net.tour_features)
 
     def _pair(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Edge features [τ_uv, e_uv, τ_vu, e_vu] (scaled, clipped) for node-index arrays u → v."""
@@ -415,7 +423,7 @@ class GraphBuilder:
             if seen and keep.any() and not keep.all():
                 acts, eb, et = acts[keep], eb[keep], et[keep]
         if self.need_charges > 0 and i_act >= 0 and len(acts) and acts[-1] >= self.c0:
-            cand = need_charges(sim, i_act, self.need_charges)
+            cand = need_charges(sim, i_act, self.need_charges, self.tour_features)
             if cand:
                 need_h = tuple(h for h, _ in cand)
                 n = sim.space.n
@@ -489,11 +497,44 @@ class GraphBuilder:
             self._route_features(a_feat, i_act, acts, tgt, eb, is_d, is_e)
         if self.station_features and is_c.any():
             # a station's detour (hours beyond driving straight to the next goal) and its expected wait
-            col, g = self.width - STATION_FEATURES, np.where(has_goal, nxt_goal, tgt)[is_c]
+            col = ACTION_FEATURES + (ROUTE_FEATURES if self.need_charges > 0 else 0)
+            g = np.where(has_goal, nxt_goal, tgt)[is_c]
             s_c = tgt[is_c]
             a_feat[is_c, col] = (st.tau[n_here, s_c] + st.tau[s_c, g] - st.tau[n_here, g]) * (1.0 / TIME_SCALE_H)
             a_feat[is_c, col + 1] = np.maximum(0.0, self._port_free_at()[acts[is_c]] - et[is_c]) * (1.0 / TIME_SCALE_H)
+        if self.tour_features and sim.flexible[i_act] and is_d.any():
+            a_feat[is_d, self.width - TOUR_FEATURES] = self.tour_regret(i_act, tgt[is_d]) * (1.0 / TIME_SCALE_H)
         return a_feat, a_type, a_idx, acts, need_h
+
+    def tour_regret(self, i: int, targets: np.ndarray) -> np.ndarray:
+        """Hours by which truck i's remaining tour (from where it is, through all remaining
+        deliveries in reference order, to its end) grows when delivery `targets[j]` comes next,
+        against the best of `targets`."""
+        sim, tau = self.sim, self.st.tau
+        left = set(sim.remaining[i])
+        seq = [v for v in reference_tour(sim, i) if v in left]
+        pos = {v: k for k, v in enumerate(seq)}
+        if sim.end_node[i] >= 0:
+            seq.append(sim.end_node[i])
+        seq_a = np.asarray(seq, dtype=np.int64)
+        legs = tau[seq_a[:-1], seq_a[1:]]
+        total = float(legs.sum())
+        here = sim.node[i]
+        cost = np.empty(len(targets))
+        for j, v in enumerate(targets.tolist()):
+            k = pos[v]
+            rest = total
+            if k + 1 < len(seq):
+                rest -= legs[k]
+            if k > 0:
+                rest -= legs[k - 1]
+                if k + 1 < len(seq):
+                    rest += tau[seq[k - 1], seq[k + 1]]
+                first = seq[0]
+            else:
+                first = seq[1] if len(seq) > 1 else -1
+            cost[j] = tau[here, v] + (tau[v, first] + rest if first >= 0 else 0.0)
+        return cost - cost.min()
 
     def _port_free_at(self) -> np.ndarray:
         """Per station, when a truck arriving now would get a port: now while one is free after the
@@ -518,7 +559,7 @@ class GraphBuilder:
         the route from its target (the expected order of `charge_menu.route_order`)."""
         sim = self.sim
         en, alpha, bmin, cap = self.st.en, sim.alpha, self.bmin[i], self.cap[i]
-        order = route_order(sim, i)
+        order = route_order(sim, i, self.tour_features)
         end = sim.end_node[i]
         legs = np.asarray(order + ([end] if end >= 0 else []), dtype=np.int64)
         inv = 1.0 / max(len(legs), 1)

@@ -62,9 +62,10 @@ class ActionSetExpert:
 
     name = "expert-actionset"
 
-    def __init__(self, inner: Any, need_charges: int = 0):
+    def __init__(self, inner: Any, need_charges: int = 0, tour: bool = False):
         self.inner = inner
         self.need_charges = need_charges  # charge-to-need candidates on the menu (`charge_menu`)
+        self.tour = tour  # the candidates follow the reference tour (a network with the tour feature)
         self.stats = FollowStats()
 
     @property
@@ -108,8 +109,9 @@ class ActionSetExpert:
             return int(acts[0])
         table = sim.tables[i][sim.port[i]]
         room = table.full_h - table.time_from_empty(sim.energy[i])  # hours until the battery is full
+        need = need_charges(sim, i, self.need_charges, self.tour)
         menu = sorted([(min(sp.durations[a - sp.charge0], room), int(a), _TOL_H) for a in charges]
-                      + [(h, ("charge", h), _NEED_TOL_H) for h, _ in need_charges(sim, i, self.need_charges)],
+                      + [(h, ("charge", h), _NEED_TOL_H) for h, _ in need],
                       key=lambda x: x[0])
         for d, a, tol in menu:
             if d >= hours - tol or d >= room - _TOL_H:
@@ -139,8 +141,8 @@ class ActionSetFollower(ActionSetExpert):
 
     name = "plan-actionset"
 
-    def __init__(self, plan: Plan, need_charges: int = 0):
-        super().__init__(PlanFollower(plan), need_charges)
+    def __init__(self, plan: Plan, need_charges: int = 0, tour: bool = False):
+        super().__init__(PlanFollower(plan), need_charges, tour)
         self.plan = plan
 
 
@@ -195,20 +197,26 @@ def covers(plan: Plan, inst: Instance) -> bool:
 def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations | None = None,
                    charge_noise: float = 0.0, driver: Callable[[StateGraph], int] | None = None,
                    beta: float = 0.0, rng: np.random.Generator | None = None,
-                   station_features: bool = False) -> tuple[Demonstrations, Any]:
+                   net: NetConfig | None = None) -> tuple[Demonstrations, Any]:
     """Run one episode and record (graph, expert slot) at every decision with a choice.
 
     Without `driver` the expert acts; with `charge_noise` > 0 a charge is executed one listed
     duration shorter or longer with that probability (the label stays the expert's). With `driver`
     (DAgger: the network, a function of the state graph) the driver acts, or the expert with
     probability `beta`; the expert is asked only where there is a choice, and a decision where it
-    fell back (its `deviations` grew) is executed but not labelled. The graphs are those of a network
-    with the expert's `need_charges` menu and `station_features`."""
+    fell back (its `deviations` grew) is executed but not labelled. The graphs are those a network
+    of config `net` reads (default: the paper's features with the expert's `need_charges` menu); its
+    menu must be the expert's."""
     out = out if out is not None else Demonstrations()
+    k, tour = getattr(expert, "need_charges", 0), getattr(expert, "tour", False)
+    net = net if net is not None else NetConfig(need_charges=k, tour_features=tour)
+    if (net.need_charges, net.tour_features) != (k, tour):
+        raise ValueError(f"the network's menu (candidates {net.need_charges}, tour {net.tour_features}) is not "
+                         f"the expert's (candidates {k}, tour {tour})")
     sim.reset(seed)
     expert.reset(sim, seed)
     rng = rng if rng is not None else np.random.default_rng(seed)
-    builder = GraphBuilder(sim, getattr(expert, "need_charges", 0), station_features)
+    builder = GraphBuilder.for_net(sim, net)
     sp = sim.space
     c0 = sp.charge0
     while not sim.done:
@@ -250,10 +258,9 @@ def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations |
 
 def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int], planner: dict | None = None,
                            deterministic: bool | None = None, plans: dict[int, Plan] | None = None,
-                           charge_noise: float = 0.0, need_charges: int = 0,
-                           station_features: bool = False) -> Demonstrations:
-    """Plan every scenario of `seeds` (instance make(seed)) and record the expert's decisions
-    (`need_charges`: the charge-to-need candidates on the expert's and the network's menu).
+                           charge_noise: float = 0.0, net: NetConfig | None = None) -> Demonstrations:
+    """Plan every scenario of `seeds` (instance make(seed)) and record the expert's decisions, as the
+    graphs a network of config `net` reads (its `need_charges`: the candidates on the expert's menu).
 
     `plans` caches the plans by seed (filled here), so that noisy passes re-use them."""
     data = Demonstrations()
@@ -269,8 +276,9 @@ def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int]
         if not covers(plan, inst):
             data.skipped += 1
             continue
-        record_episode(Simulator(inst, deterministic=deterministic), ActionSetFollower(plan, need_charges), s, out=data,
-                       charge_noise=charge_noise, station_features=station_features)
+        expert = ActionSetFollower(plan, *((net.need_charges, net.tour_features) if net is not None else ()))
+        record_episode(Simulator(inst, deterministic=deterministic), expert, s, out=data, charge_noise=charge_noise,
+                       net=net)
     return data
 
 

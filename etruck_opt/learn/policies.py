@@ -128,7 +128,12 @@ class GraphPPOPolicy:
     drives to stations offered; the network, off its training states, can cycle until the time
     limit or until no action is left) takes its decisions from `milp-replan`, its MILP re-solved
     from the realised state, until its next delivery. Each such decision counts as a plan
-    deviation of the episode."""
+    deviation of the episode.
+
+    One guard for every checkpoint: a charge after which the truck could not drive anywhere (it
+    must leave a charger once charged, so the truck would fail there) is never chosen while another
+    action remains (`_stranding`). The logits of the other actions are untouched, so the guard
+    changes a decision only where the network's choice would have failed its truck."""
 
     name = "graphppo"
 
@@ -183,11 +188,33 @@ class GraphPPOPolicy:
             self._sim, self._inst = sim, sim.instance
             self.builder = GraphBuilder.for_net(sim, self.model.cfg)
 
+    def _logits(self, sim: Any, g: Any) -> Any:
+        """The actor's logits of graph g, with stranding charges (see the class) at −∞."""
+        import numpy as np
+
+        from ..sim.actions import charged_energy, strands
+
+        logits = self.actor.logits(g)
+        sp, i = sim.space, sim.active
+        charge = np.flatnonzero(g.actions >= sp.charge0)
+        if len(charge) == 0:
+            return logits
+        bad = [j for j in charge.tolist() if strands(sim, i, charged_energy(sim, i, self._hours(sp, g, j)))]
+        if bad and len(bad) < len(logits):
+            logits = logits.copy()
+            logits[bad] = -np.inf
+        return logits
+
+    @staticmethod
+    def _hours(sp: Any, g: Any, j: int) -> float:
+        a = int(g.actions[j])
+        return sp.durations[a - sp.charge0] if a < sp.n else g.need_h[a - sp.n]
+
     def distribution(self, sim: Any) -> dict[int, float]:
         """π(a | s) over the feasible actions of the current decision."""
         self._bind(sim)
         g = self.builder.build()
-        p = self._torch.softmax(self._torch.from_numpy(self.actor.logits(g)), dim=0).tolist()
+        p = self._torch.softmax(self._torch.from_numpy(self._logits(sim, g)), dim=0).tolist()
         return {command(sim, a, g.need_h): q for a, q in zip(g.actions.tolist(), p)}
 
     def act(self, decision: Decision) -> int | tuple[str, float]:
@@ -199,7 +226,7 @@ class GraphPPOPolicy:
         g = self.builder.build()
         if len(g.actions) == 1:
             return command(sim, int(g.actions[0]), g.need_h)
-        logits = self.actor.logits(g)
+        logits = self._logits(sim, g)
         if self.greedy:
             slot = int(logits.argmax())
         else:

@@ -125,23 +125,24 @@ class _Static:
         return out
 
 
-def feasible_actions(sim: Any, i: int) -> list[int]:
-    """Fill sim.feasible / est_energy / est_time for truck i; return the feasible action list."""
+def _static_of(sim: Any) -> _Static:
     st = sim.__dict__.get("_static")
     if st is None:
         st = sim._static = _Static(sim)
+    return st
+
+
+def _drives(sim: Any, i: int, b: float, acts: list[int], eb: list[float], et: list[float]) -> None:
+    """Append truck i's feasible drives from its node with energy b (deliveries, end, chargers)."""
+    st = _static_of(sim)
     sp = sim.space
     n = sim.node[i]
-    b = sim.energy[i]
     cap = sim.cap[i]
     avail = b - sim.bmin[i]
     alpha = sim.alpha
     en_row = sim.en[n]
     tau_row = sim.tau[n]
     t = sim.t
-    acts: list[int] = []
-    eb: list[float] = []
-    et: list[float] = []
     rem = sim.remaining[i]
     end = sim.end_node[i]
     stops = sim.stops[i]
@@ -178,6 +179,18 @@ def feasible_actions(sim: Any, i: int) -> list[int]:
         acts.append(k)
         eb.append(min(cap, b - e))
         et.append(t + tau_row[cnode[k]])
+
+
+def feasible_actions(sim: Any, i: int) -> list[int]:
+    """Fill sim.feasible / est_energy / est_time for truck i; return the feasible action list."""
+    sp = sim.space
+    b = sim.energy[i]
+    cap = sim.cap[i]
+    t = sim.t
+    acts: list[int] = []
+    eb: list[float] = []
+    et: list[float] = []
+    _drives(sim, i, b, acts, eb, et)
     kp = sim.port[i]
     if kp >= 0 and not sim.just_charged[i] and b < cap:
         table = sim.tables[i][kp]
@@ -195,6 +208,21 @@ def feasible_actions(sim: Any, i: int) -> list[int]:
     sim.est_energy = eb
     sim.est_time = et
     return acts
+
+
+def charged_energy(sim: Any, i: int, hours: float) -> float:
+    """Truck i's energy after charging `hours` at the port it holds (the simulator's own timing)."""
+    table = sim.tables[i][sim.port[i]]
+    t0 = table.time_from_empty(sim.energy[i])
+    return sim.cap[i] if t0 + hours >= table.full_h else max(sim.energy[i], table.energy_from_time(t0 + hours))
+
+
+def strands(sim: Any, i: int, energy: float) -> bool:
+    """Whether truck i, leaving its node with `energy` after a charge (it must then drive on), would
+    have no feasible drive: such a charge ends the truck with "no feasible action"."""
+    acts: list[int] = []
+    _drives(sim, i, energy, acts, [], [])
+    return not acts
 
 
 def drive_action(sim: Any, i: int, v: int, acts: list[int]) -> Any:
