@@ -13,10 +13,9 @@ delivery to be offered). A candidate that asks no charge, or as much as a full b
 A candidate is executed with `Simulator.step_charge(hours)`; in a policy's action list it has the
 id `space.n + j` (past the simulator's action ids), its hours in `StateGraph.need_h[j]`.
 
-The route a flexible truck is expected to drive is nearest-neighbour from where it is, or, with
-`tour` (a network with the tour feature), its remaining deliveries in the order of a reference
-tour (`reference_tour`), which on California 1T20S is about as short as the MILP's order, where
-nearest neighbour is much longer (docs/benchmarks.md).
+The route a flexible truck is expected to drive is nearest-neighbour from where it is. Its
+reference tour (`reference_tour`, what the tour feature of `graph_obs` measures against) is not
+used here: candidates along it trained a worse 1T20S policy (docs/benchmarks.md).
 """
 from __future__ import annotations
 
@@ -42,16 +41,12 @@ def reference_tour(sim: Any, i: int) -> list[int]:
     return tour
 
 
-def route_order(sim: Any, i: int, tour: bool = False) -> list[int]:
+def route_order(sim: Any, i: int) -> list[int]:
     """Truck i's remaining deliveries in the order it is expected to serve them: the listed order
-    (sequential); flexible: nearest-neighbour by travel time from where it is, or with `tour` the
-    order of its reference tour."""
+    (sequential), or nearest-neighbour by travel time from where it is (flexible)."""
     rem = list(sim.remaining[i])
     if not sim.flexible[i] or len(rem) < 2:
         return rem
-    if tour:
-        left = set(rem)
-        return [v for v in reference_tour(sim, i) if v in left]
     out, here, tau = [], sim.node[i], sim.tau
     while rem:
         v = min(rem, key=tau[here].__getitem__)
@@ -61,9 +56,9 @@ def route_order(sim: Any, i: int, tour: bool = False) -> list[int]:
     return out
 
 
-def need_charges(sim: Any, i: int, k_max: int, tour: bool = False) -> list[tuple[float, float]]:
-    """(hours, energy after) of truck i's charge-to-need candidates now, along `route_order(sim, i,
-    tour)`; [] unless charging is feasible for it (it holds a port and has not just charged)."""
+def need_charges(sim: Any, i: int, k_max: int) -> list[tuple[float, float]]:
+    """(hours, energy after) of truck i's charge-to-need candidates now; [] unless charging is
+    feasible for it (it holds a port and has not just charged)."""
     if k_max <= 0 or sim.port[i] < 0 or sim.just_charged[i]:
         return []
     b, cap = sim.energy[i], sim.cap[i]
@@ -76,7 +71,7 @@ def need_charges(sim: Any, i: int, k_max: int, tour: bool = False) -> list[tuple
     table = sim.tables[i][sim.port[i]]
     t0 = table.time_from_empty(b)
     en, alpha, bmin = sim.en, sim.alpha, sim.bmin[i]
-    order = route_order(sim, i, tour)
+    order = route_order(sim, i)
     end = sim.end_node[i]
     cnode = sim.charger_node
     out: list[tuple[float, float]] = []

@@ -35,8 +35,7 @@ def label_on_policy(model: GraphActorCritic, make: Callable[[int], Instance], se
         return int(g.actions[int(actor.logits(g).argmax())])
 
     for s in seeds:
-        expert = ActionSetExpert(MilpReplan(time_limit=expert_time_limit, seed=int(s)), model.cfg.need_charges,
-                                 model.cfg.tour_features)
+        expert = ActionSetExpert(MilpReplan(time_limit=expert_time_limit, seed=int(s)), model.cfg.need_charges)
         record_episode(Simulator(make(s)), expert, s, out=out, driver=network, beta=beta, rng=rng,
                        net=model.cfg)
     model.train()

@@ -31,8 +31,7 @@ arrival (from the charges under way and the queue there), what tells a station o
 from one off the way or taken. With `tour_features`, every action gets TOUR_FEATURES more, non-zero
 for a flexible truck's drive to a delivery: how many hours longer the rest of its tour gets when that
 delivery comes next and the others follow its reference tour (`charge_menu.reference_tour`),
-against the best delivery offered; the route features and the charge-to-need candidates then follow
-that tour too, instead of nearest neighbour.
+against the best delivery offered.
 
 `collate(graphs)` stacks many graphs into one `GraphBatch` of torch tensors (one forward per PPO
 step for all environments); node indices are offset per graph, actions padded per graph.
@@ -423,7 +422,7 @@ class GraphBuilder:
             if seen and keep.any() and not keep.all():
                 acts, eb, et = acts[keep], eb[keep], et[keep]
         if self.need_charges > 0 and i_act >= 0 and len(acts) and acts[-1] >= self.c0:
-            cand = need_charges(sim, i_act, self.need_charges, self.tour_features)
+            cand = need_charges(sim, i_act, self.need_charges)
             if cand:
                 need_h = tuple(h for h, _ in cand)
                 n = sim.space.n
@@ -559,7 +558,7 @@ class GraphBuilder:
         the route from its target (the expected order of `charge_menu.route_order`)."""
         sim = self.sim
         en, alpha, bmin, cap = self.st.en, sim.alpha, self.bmin[i], self.cap[i]
-        order = route_order(sim, i, self.tour_features)
+        order = route_order(sim, i)
         end = sim.end_node[i]
         legs = np.asarray(order + ([end] if end >= 0 else []), dtype=np.int64)
         inv = 1.0 / max(len(legs), 1)

@@ -62,10 +62,9 @@ class ActionSetExpert:
 
     name = "expert-actionset"
 
-    def __init__(self, inner: Any, need_charges: int = 0, tour: bool = False):
+    def __init__(self, inner: Any, need_charges: int = 0):
         self.inner = inner
         self.need_charges = need_charges  # charge-to-need candidates on the menu (`charge_menu`)
-        self.tour = tour  # the candidates follow the reference tour (a network with the tour feature)
         self.stats = FollowStats()
 
     @property
@@ -109,7 +108,7 @@ class ActionSetExpert:
             return int(acts[0])
         table = sim.tables[i][sim.port[i]]
         room = table.full_h - table.time_from_empty(sim.energy[i])  # hours until the battery is full
-        need = need_charges(sim, i, self.need_charges, self.tour)
+        need = need_charges(sim, i, self.need_charges)
         menu = sorted([(min(sp.durations[a - sp.charge0], room), int(a), _TOL_H) for a in charges]
                       + [(h, ("charge", h), _NEED_TOL_H) for h, _ in need],
                       key=lambda x: x[0])
@@ -141,8 +140,8 @@ class ActionSetFollower(ActionSetExpert):
 
     name = "plan-actionset"
 
-    def __init__(self, plan: Plan, need_charges: int = 0, tour: bool = False):
-        super().__init__(PlanFollower(plan), need_charges, tour)
+    def __init__(self, plan: Plan, need_charges: int = 0):
+        super().__init__(PlanFollower(plan), need_charges)
         self.plan = plan
 
 
@@ -208,11 +207,10 @@ def record_episode(sim: Simulator, expert: Any, seed: int, out: Demonstrations |
     of config `net` reads (default: the paper's features with the expert's `need_charges` menu); its
     menu must be the expert's."""
     out = out if out is not None else Demonstrations()
-    k, tour = getattr(expert, "need_charges", 0), getattr(expert, "tour", False)
-    net = net if net is not None else NetConfig(need_charges=k, tour_features=tour)
-    if (net.need_charges, net.tour_features) != (k, tour):
-        raise ValueError(f"the network's menu (candidates {net.need_charges}, tour {net.tour_features}) is not "
-                         f"the expert's (candidates {k}, tour {tour})")
+    k = getattr(expert, "need_charges", 0)
+    net = net if net is not None else NetConfig(need_charges=k)
+    if net.need_charges != k:
+        raise ValueError(f"the network's menu has {net.need_charges} charge-to-need candidates, the expert's {k}")
     sim.reset(seed)
     expert.reset(sim, seed)
     rng = rng if rng is not None else np.random.default_rng(seed)
@@ -276,7 +274,7 @@ def collect_demonstrations(make: Callable[[int], Instance], seeds: Sequence[int]
         if not covers(plan, inst):
             data.skipped += 1
             continue
-        expert = ActionSetFollower(plan, *((net.need_charges, net.tour_features) if net is not None else ()))
+        expert = ActionSetFollower(plan, net.need_charges if net is not None else 0)
         record_episode(Simulator(inst, deterministic=deterministic), expert, s, out=data, charge_noise=charge_noise,
                        net=net)
     return data

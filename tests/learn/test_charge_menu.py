@@ -43,11 +43,11 @@ def _at_a_port(seed: int, mode: str = "sequential"):
     return None
 
 
-def _drive_after(sim, i: int, target: float, tour: bool = False) -> list[float]:
+def _drive_after(sim, i: int, target: float) -> list[float]:
     """Margins b − b_min − α·e of each leg of truck i's remaining route (and to its end), in energy
     order, starting with battery `target` at its node (no charge on the way)."""
     b, here, out = target, sim.node[i], []
-    legs = route_order(sim, i, tour) + ([sim.end_node[i]] if sim.end_node[i] >= 0 else [])
+    legs = route_order(sim, i) + ([sim.end_node[i]] if sim.end_node[i] >= 0 else [])
     for v in legs:
         e = sim.en[here][v]
         out.append(b - sim.bmin[i] - sim.alpha * e)
@@ -74,20 +74,18 @@ def _states_with_candidates(mode: str, seeds: range):
             sim.step(sim.feasible[0] if sim.port[i] >= 0 or not to_charger else to_charger[0])
 
 
-@pytest.mark.parametrize("mode,tour", [("sequential", False), ("flexible", False), ("flexible", True)])
-def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode, tour):
+@pytest.mark.parametrize("mode", ["sequential", "flexible"])
+def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode):
     checked = charged = 0
     for sim, i in _states_with_candidates(mode, range(4)):
-        cand = need_charges(sim, i, 4, tour)
-        if not cand:  # (the states are chosen by the nearest-neighbour candidates)
-            continue
+        cand = need_charges(sim, i, 4)
         table = sim.tables[i][sim.port[i]]
         b0 = sim.energy[i]
         hours = [h for h, _ in cand]
         assert len(set(np.round(hours, 3))) == len(hours)  # no two candidates alike
         # the α-levels of the prefixes: the first k legs, then the station the screening ranks first
         # toward the next leg (nothing after the last leg)
-        legs = route_order(sim, i, tour) + ([sim.end_node[i]] if sim.end_node[i] >= 0 else [])
+        legs = route_order(sim, i) + ([sim.end_node[i]] if sim.end_node[i] >= 0 else [])
         prefixes, here, drive = [], sim.node[i], 0.0
         for k, v in enumerate(legs):
             drive += sim.en[here][v]
@@ -108,7 +106,7 @@ def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode, tour):
             assert target - sim.bmin[i] - sim.alpha * need == pytest.approx(0.0, abs=1e-5)
             # with that energy, every leg of the prefix (and the drive to its station) passes the
             # simulator's test α·e < b − b_min
-            margins = _drive_after(sim, i, target, tour)[: k + 1]
+            margins = _drive_after(sim, i, target)[: k + 1]
             if c is not None:
                 margins.append(target - sum(sim.en[u][v] for u, v in zip([sim.node[i]] + legs[:k], legs[: k + 1]))
                                - sim.bmin[i] - sim.alpha * sim.en[legs[k]][c])

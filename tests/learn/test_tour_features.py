@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from etruck_opt.generate import generate_instance
-from etruck_opt.learn.charge_menu import reference_tour, route_order
+from etruck_opt.learn.charge_menu import reference_tour
 from etruck_opt.learn.checkpoint import save_checkpoint
 from etruck_opt.learn.graph_net import GraphActorCritic, NetConfig
 from etruck_opt.learn.graph_obs import GRAPH_LAYOUT, TIME_SCALE_H, TOUR_FEATURES, GraphBuilder, action_width, collate
@@ -49,8 +49,7 @@ def test_the_regret_of_every_delivery_action_follows_its_definition(need):
             g = b.build()
             plain = GraphBuilder(sim, need).build()
             assert g.a_feat.shape[1] == action_width(need, False, True) == plain.a_feat.shape[1] + TOUR_FEATURES
-            if need == 0:  # (with candidates, they and the route features follow the tour instead)
-                np.testing.assert_array_equal(g.a_feat[:, :-TOUR_FEATURES], plain.a_feat)
+            np.testing.assert_array_equal(g.a_feat[:, :-TOUR_FEATURES], plain.a_feat)
             C, D = sim.space.n_chargers, sim.space.max_deliveries
             reg = g.a_feat[:, -1].astype(np.float64) * TIME_SCALE_H
             is_d = (g.actions >= C) & (g.actions < C + D)
@@ -76,11 +75,7 @@ def test_the_reference_tour_is_a_local_optimum_and_sequential_trucks_get_no_regr
         assert tour_cost(sim.tau, sim.start_node[0], t, end) >= best - 1e-9
     for s in _decisions(1, mode="sequential"):
         assert np.all(GraphBuilder(s, tour_features=True).build().a_feat[:, -1] == 0.0)
-        assert route_order(s, s.active, True) == route_order(s, s.active) == list(s.remaining[s.active])
-    # a flexible truck's expected order with the tour: its remaining deliveries in reference order
-    for s in _decisions(3):
-        i = s.active
-        assert route_order(s, i, True) == [v for v in reference_tour(s, i) if v in s.remaining[i]]
+
 
 
 def test_a_network_with_the_tour_feature_loads_from_its_checkpoint_and_its_numpy_actor_agrees(tmp_path):
