@@ -33,7 +33,8 @@ if TYPE_CHECKING:
 
 
 # NetConfig's defaults (learn/graph_net.py imports torch, the parser must not); a test keeps them equal
-NET_DEFAULTS = {"hidden": 48, "layers": 2, "need_charges": 0, "station_features": False, "tour_features": False}
+NET_DEFAULTS = {"hidden": 48, "layers": 2, "need_charges": 0, "station_features": False, "tour_features": False,
+                "view_trucks": 0}
 
 
 def register(sub) -> None:
@@ -89,6 +90,9 @@ def register(sub) -> None:
     g.add_argument("--tour-features", action="store_true", default=NET_DEFAULTS["tour_features"],
                    help="give each delivery action of a flexible truck its tour regret (hours the rest of its "
                         "tour grows when that delivery comes next, against a reference tour)")
+    g.add_argument("--view-trucks", type=nonneg_int, default=NET_DEFAULTS["view_trucks"],
+                   help="trucks in the state graph: the deciding one and its nearest (0: all); a larger fleet "
+                        "is then seen as one of this size, at a cost per decision that stays flat")
     g.add_argument("--eval-every", type=positive_int, default=c.eval_every,
                    help="steps between validations / checkpoints")
     g.add_argument("--eval-scenarios", type=nonneg_int, default=c.eval_scenarios,
@@ -143,7 +147,8 @@ def _imitate(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | N
                       planner_time_limit_s=args.planner_time_limit, seed=args.seed, dagger_rounds=args.dagger_rounds,
                       bc=BCConfig(epochs=args.bc_epochs, minibatch=64, seed=args.seed),
                       net=NetConfig(hidden=args.hidden, layers=args.layers, need_charges=args.need_charges,
-                                    station_features=args.station_features, tour_features=args.tour_features))
+                                    station_features=args.station_features, tour_features=args.tour_features,
+                                    view_trucks=args.view_trucks))
     log = None if args.quiet else (lambda line: sys.stderr.write(line + "\n"))
     card = imitate_then_finetune(recipe, out, args.steps, min(8192, args.steps // 4), workers=args.plan_workers,
                                  plan_cache=args.plan_cache,
@@ -174,7 +179,8 @@ def _train_graphppo(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluat
         net = replace(net, **{k: v for k, v in {"hidden": args.hidden, "layers": args.layers,
                                    "need_charges": args.need_charges,
                                    "station_features": args.station_features,
-                                   "tour_features": args.tour_features}.items() if v is not None})
+                                   "tour_features": args.tour_features,
+                                   "view_trucks": args.view_trucks}.items() if v is not None})
         tr = GraphPPOTrainer(source, args.seed, cfg, net, out, args.log, args.quiet, threads=args.threads)
     tr.train(args.steps)
     model_state = {k: v.clone() for k, v in tr.model.state_dict().items()}

@@ -64,6 +64,7 @@ class NetConfig:
     need_charges: int = 0   # charge-to-need candidates on the action menu (`charge_menu`); 0 = the paper's
     station_features: bool = False  # a station action's detour and expected wait (`graph_obs`)
     tour_features: bool = False  # a flexible truck's delivery action's tour regret (`graph_obs`)
+    view_trucks: int = 0  # trucks in the state graph: the active one and its nearest; 0 = all (`graph_obs`)
 
     def to_dict(self) -> dict:
         """The sizes as a plain dict (stored in checkpoints)."""

@@ -13,7 +13,9 @@ Directed relations, each edge with the asymmetric features [τ_uv, e_uv, τ_vu, 
   cd          delivery ← its K_DELIVERY_CHARGERS nearest stations
   cc          station ← its K_CHARGER_CHARGERS nearest stations
 Restricting charger edges to the nearest stations keeps the edge count linear in the fleet size
-(the fully connected graph of the paper grows quadratically).
+(the fully connected graph of the paper grows quadratically). With `view_trucks` = K > 0 the graph
+holds only the active truck and the K − 1 trucks nearest to it (and their deliveries); the station
+features still count every truck, so a fleet larger than K is seen as a K-truck one in congestion.
 
 Action graph: one node per feasible action with [type one-hot, est. energy after, est. duration,
 charge hours, reserve toward the next goal], plus a pointer to the state-graph node it targets
@@ -183,8 +185,9 @@ class GraphBuilder:
     """Builds the StateGraph of the current decision of one simulator (numpy, no pairwise loops)."""
 
     def __init__(self, sim: Simulator, need_charges: int = 0, station_features: bool = False,
-                 tour_features: bool = False):
+                 tour_features: bool = False, view_trucks: int = 0):
         self.sim = sim
+        self.view_trucks = int(view_trucks)
         self.need_charges = need_charges
         self.station_features = station_features
         self.tour_features = tour_features
@@ -226,7 +229,7 @@ class GraphBuilder:
     @classmethod
     def for_net(cls, sim: Simulator, net) -> "GraphBuilder":
         """The builder of the observation a network of config `net` (a `NetConfig`) reads."""
-        return cls(sim, net.need_charges, net.station_features, net.tour_features)
+        return cls(sim, net.need_charges, net.station_features, net.tour_features, net.view_trucks)
 
     def _pair(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Edge features [τ_uv, e_uv, τ_vu, e_vu] (scaled, clipped) for node-index arrays u → v."""
@@ -244,6 +247,9 @@ class GraphBuilder:
         i_act = sim.active
         status = np.asarray(sim.status, dtype=np.int64)
         alive = np.flatnonzero(status < DONE)
+        heading = self._heading(status, alive)
+        if 0 < self.view_trucks < len(alive) and i_act >= 0:
+            alive = self._view(status, alive, i_act)
         nt = len(alive)
         if i_act >= 0:
             active = int(np.searchsorted(alive, i_act))
@@ -321,11 +327,8 @@ class GraphBuilder:
         qlen = np.fromiter(map(len, sim.queue), dtype=np.float64, count=len(in_use))
         xc[:, 1] = in_use * self.inv_ports
         xc[:, 2] = qlen * self.inv_ports
-        if routing.any():
-            k_in = self.charger_at[target[routing]]
-            k_in = k_in[k_in >= 0]
-            if len(k_in):
-                xc[:, 3] = np.bincount(k_in, minlength=len(in_use)) * self.inv_ports
+        if heading is not None:
+            xc[:, 3] = heading * self.inv_ports
         if i_act >= 0:
             k_here = self.charger_at[sim.node[i_act]]
             if k_here >= 0:
@@ -367,6 +370,28 @@ class GraphBuilder:
         a_feat, a_type, a_idx, acts, need_h = self._actions(i_act, active, d_start, nrem, e_trucks, nd_real, pos)
         return StateGraph({"truck": xt, "delivery": xd, "charger": xc}, edges, active, glob, acts,
                           a_feat, a_type, a_idx, need_h)
+
+    def _heading(self, status: np.ndarray, alive: np.ndarray) -> np.ndarray | None:
+        """Per station, how many trucks (all of them, in view or not) are driving to it now."""
+        routing = alive[status[alive] == ROUTING]
+        if not len(routing):
+            return None
+        k_in = self.charger_at[np.asarray(self.sim.target, dtype=np.int64)[routing]]
+        k_in = k_in[k_in >= 0]
+        return np.bincount(k_in, minlength=len(self.ports)) if len(k_in) else None
+
+    def _view(self, status: np.ndarray, alive: np.ndarray, i_act: int) -> np.ndarray:
+        """The active truck and the view_trucks − 1 others nearest to it (travel time from where it
+        is to where each is, or is driving to), in index order: a fleet larger than the view is seen
+        as the network saw its training fleet, at a cost that no longer grows with the fleet."""
+        sim = self.sim
+        node = np.asarray(sim.node, dtype=np.int64)[alive]
+        target = np.asarray(sim.target, dtype=np.int64)[alive]
+        pos = np.where(status[alive] == ROUTING, target, node)
+        d = self.st.tau[pos[int(np.searchsorted(alive, i_act))], pos]
+        d[alive == i_act] = -1.0  # the active truck first
+        keep = np.argsort(d, kind="stable")[: self.view_trucks]
+        return alive[np.sort(keep)]
 
     def _dd_edges(self, nrem, d_start, flex, d_nodes, nd_real, e_trucks) -> tuple[np.ndarray, np.ndarray]:
         src: list[np.ndarray] = []
@@ -515,24 +540,16 @@ class GraphBuilder:
         pos = {v: k for k, v in enumerate(seq)}
         if sim.end_node[i] >= 0:
             seq.append(sim.end_node[i])
-        seq_a = np.asarray(seq, dtype=np.int64)
-        legs = tau[seq_a[:-1], seq_a[1:]]
-        total = float(legs.sum())
-        here = sim.node[i]
-        cost = np.empty(len(targets))
-        for j, v in enumerate(targets.tolist()):
-            k = pos[v]
-            rest = total
-            if k + 1 < len(seq):
-                rest -= legs[k]
-            if k > 0:
-                rest -= legs[k - 1]
-                if k + 1 < len(seq):
-                    rest += tau[seq[k - 1], seq[k + 1]]
-                first = seq[0]
-            else:
-                first = seq[1] if len(seq) > 1 else -1
-            cost[j] = tau[here, v] + (tau[v, first] + rest if first >= 0 else 0.0)
+        n = len(seq)
+        sq = np.asarray(seq, dtype=np.int64)
+        legs = np.concatenate(([0.0], tau[sq[:-1], sq[1:]], [0.0]))  # legs[k]: into seq[k]; legs[n]: none
+        k = np.fromiter(map(pos.__getitem__, targets.tolist()), dtype=np.int64, count=len(targets))
+        v = sq[k]
+        # the rest without v: the tour's legs, less the two at v, plus the one that bridges it
+        bridge = np.where((k > 0) & (k + 1 < n), tau[sq[np.maximum(k - 1, 0)], sq[np.minimum(k + 1, n - 1)]], 0.0)
+        rest = legs.sum() - legs[k] - legs[k + 1] + bridge
+        first = np.where(k > 0, sq[0], sq[min(1, n - 1)])
+        cost = tau[sim.node[i], v] + np.where((k > 0) | (n > 1), tau[v, first] + rest, 0.0)
         return cost - cost.min()
 
     def _port_free_at(self) -> np.ndarray:

@@ -129,9 +129,11 @@ def test_defaults_are_shown_for_train_and_match_the_configs():
     assert (args.lr, args.gamma, args.ent_coef, args.credit) == (cfg.lr, cfg.gamma, cfg.ent_coef, cfg.credit)
     assert (args.eval_every, args.eval_scenarios) == (cfg.eval_every, cfg.eval_scenarios)
     assert NET_DEFAULTS == {"hidden": net.hidden, "layers": net.layers, "need_charges": net.need_charges,
-                            "station_features": net.station_features, "tour_features": net.tour_features} == {
+                            "station_features": net.station_features, "tour_features": net.tour_features,
+                            "view_trucks": net.view_trucks} == {
         "hidden": args.hidden, "layers": args.layers, "need_charges": args.need_charges,
-        "station_features": args.station_features, "tour_features": args.tour_features}
+        "station_features": args.station_features, "tour_features": args.tour_features,
+        "view_trucks": args.view_trucks}
     text = " ".join(p.format_help().split())
     assert f"environments stepped together (default: {cfg.n_envs})" in text
     assert "whole rollout" in text  # how --steps rounds
