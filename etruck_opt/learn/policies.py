@@ -78,7 +78,9 @@ def shipped_checkpoints(method: str) -> list[tuple[Path, dict]]:
 
 
 def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, str]:
-    """The shipped checkpoint of `method` that fits `inst` best, and why it was chosen."""
+    """The shipped checkpoint of `method` that fits `inst` best, and why it was chosen. A card fits
+    a size it was trained on, or one listed in its `validated_settings` (measured by
+    benchmarks/policy_quality.py against the targets, see docs/benchmarks.md)."""
     cands = [(p, card) for p, card in shipped_checkpoints(method) if compatible is None or compatible(card)]
     if not cands:
         raise InstanceError("--policy", method,
@@ -86,14 +88,17 @@ def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, st
                             f"train one with `etruck train --method {method}` or give {method}:PATH")
     key = instance_key(inst)
 
+    def trained(card: dict) -> bool:
+        return any(t == key["trucks"] and s == key["stops"] for t, s in zip(card.get("trucks", []),
+                                                                           card.get("stops", [])))
+
     def rank(pc: tuple[Path, dict]) -> tuple:
         card = pc[1]
         if key is None:
             return (card.get("general", False), card.get("steps", 0))
         net = card.get("network") == key["network"]
         mode = key["mode"] in card.get("mode", [])
-        size = any(t == key["trucks"] and s == key["stops"]
-                   for t, s in zip(card.get("trucks", []), card.get("stops", [])))
+        size = trained(card) or f"{key['trucks']}T{key['stops']}S" in card.get("validated_settings", [])
         general = bool(card.get("general", False))
         exact = net and mode and size
         return (exact and not general, exact, net and mode and general, mode and general, mode and size,
@@ -105,7 +110,9 @@ def choose_checkpoint(method: str, inst: Any, compatible=None) -> tuple[Path, st
         why = "no instance given"
     else:
         r = rank(best)
-        why = ("card matches network, mode and size" if r[1] else "general checkpoint for this network and mode" if r[2]
+        why = ("card matches network, mode and size" if r[1] and trained(card)
+               else "card validated on this network, mode and size" if r[1]
+               else "general checkpoint for this network and mode" if r[2]
                else "general checkpoint for this mode" if r[3] else "closest card")
     return best[0], f"{why}: {card.get('setting')} on {card.get('network')}"
 

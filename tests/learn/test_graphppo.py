@@ -312,6 +312,27 @@ def test_the_card_that_fits_the_instance_is_chosen():
     assert choose_checkpoint("graphppo", inst)[0].name == "graphppo-1T20S-synthetic.pt"
 
 
+def test_a_card_validated_on_a_size_is_chosen_over_a_general_one(tmp_path, monkeypatch):
+    from etruck_opt.learn.policies import choose_checkpoint
+    from etruck_opt.network import synthetic
+
+    def card(name: str, **kw) -> None:
+        base = {"method": "graphppo", "setting": "10T3S", "network": "synthetic:0", "mode": ["sequential"],
+                "trucks": [10], "stops": [3], "steps": 10}
+        (tmp_path / f"{name}.pt").write_bytes(b"")
+        (tmp_path / f"{name}.json").write_text(json.dumps({**base, **kw}))
+
+    card("one", validated_settings=["1T3S", "10T3S", "50T3S"])
+    card("mixed", setting="mixed", trucks=[1, 5, 30], stops=[3, 3, 3], general=True, steps=10**6)
+    monkeypatch.setenv("ETRUCK_MODELS", str(tmp_path))
+    at = {n: generate_instance(synthetic(0), n, 3, "sequential", 0, network_path="synthetic:0") for n in (5, 10, 50)}
+    path, why = choose_checkpoint("graphppo", at[50])
+    assert path.name == "one.pt" and "validated" in why
+    path, why = choose_checkpoint("graphppo", at[10])
+    assert path.name == "one.pt" and "matches" in why
+    assert choose_checkpoint("graphppo", at[5])[0].name == "mixed.pt"  # trained on 5, not validated there
+
+
 # ---------------------------------------------------------------------------- --steps, --threads, progress
 
 def test_the_last_rollout_is_sized_to_the_steps_left(tmp_path):
