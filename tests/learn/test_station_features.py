@@ -1,24 +1,18 @@
 """Station features (`NetConfig.station_features`): a station action's detour and the wait for a port
-expected on arrival, appended after the other action features; the network, its numpy actor and
-its checkpoint carry them."""
+expected on arrival, appended after the other action features (the checkpoint and numpy actor:
+test_net_options.py)."""
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
 import pytest
-import torch
 
 from etruck_opt.generate import generate_instance
-from etruck_opt.learn.checkpoint import save_checkpoint
-from etruck_opt.learn.graph_net import GraphActorCritic, NetConfig
-from etruck_opt.learn.graph_obs import GRAPH_LAYOUT, STATION_FEATURES, TIME_SCALE_H, GraphBuilder, action_width, collate
-from etruck_opt.learn.graphppo import load_model
-from etruck_opt.learn.numpy_actor import NumpyActor
+from etruck_opt.learn.graph_obs import STATION_FEATURES, TIME_SCALE_H, GraphBuilder, action_width
 from etruck_opt.network import synthetic
 from etruck_opt.sim.engine import CHARGING, Simulator
 
-torch.set_num_threads(1)
 NET = synthetic(0)
 
 
@@ -80,27 +74,3 @@ def test_the_detour_and_the_expected_wait_of_every_station_action(need):
                 else:  # a queue: at least as long as behind the charge that ends first
                     assert wait >= max(0.0, min(charging) - arrive) - 1e-4
     assert busy_seen > 0 and free_seen > 0  # both cases were met
-
-
-def test_a_network_with_station_features_loads_from_its_checkpoint_and_its_numpy_actor_agrees(tmp_path):
-    net = NetConfig(need_charges=4, station_features=True)
-    torch.manual_seed(0)
-    model = GraphActorCritic(net).eval()
-    assert model.a_in.in_features == action_width(4, True)
-    path = tmp_path / "sf.pt"
-    save_checkpoint(path, {"method": "graphppo", "layout": dict(GRAPH_LAYOUT), "net": net.to_dict(),
-                           "model": model.state_dict()})
-    loaded, _ = load_model(path)
-    assert loaded.cfg == net
-    actor = NumpyActor(loaded)
-    sims = 0
-    for sim in _decisions(1):
-        g = GraphBuilder.for_net(sim, loaded.cfg).build()
-        with torch.inference_mode():
-            theirs = model(collate([g]), value=False)[0][0, :len(g.actions)].numpy()
-        np.testing.assert_allclose(actor.logits(g), theirs, rtol=1e-4, atol=5e-4)
-        sims += 1
-        if sims > 30:
-            break
-    # a configuration without the key (every earlier checkpoint) has no station features
-    assert NetConfig(**{k: v for k, v in net.to_dict().items() if k != "station_features"}).station_features is False

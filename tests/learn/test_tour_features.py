@@ -9,11 +9,7 @@ import torch
 
 from etruck_opt.generate import generate_instance
 from etruck_opt.learn.charge_menu import reference_tour
-from etruck_opt.learn.checkpoint import save_checkpoint
-from etruck_opt.learn.graph_net import GraphActorCritic, NetConfig
-from etruck_opt.learn.graph_obs import GRAPH_LAYOUT, TIME_SCALE_H, TOUR_FEATURES, GraphBuilder, action_width, collate
-from etruck_opt.learn.graphppo import load_model
-from etruck_opt.learn.numpy_actor import NumpyActor
+from etruck_opt.learn.graph_obs import TIME_SCALE_H, TOUR_FEATURES, GraphBuilder, action_width
 from etruck_opt.network import synthetic
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.solvers.heuristics.tsp import tour_cost
@@ -75,26 +71,3 @@ def test_the_reference_tour_is_a_local_optimum_and_sequential_trucks_get_no_regr
         assert tour_cost(sim.tau, sim.start_node[0], t, end) >= best - 1e-9
     for s in _decisions(1, mode="sequential"):
         assert np.all(GraphBuilder(s, tour_features=True).build().a_feat[:, -1] == 0.0)
-
-
-
-def test_a_network_with_the_tour_feature_loads_from_its_checkpoint_and_its_numpy_actor_agrees(tmp_path):
-    net = NetConfig(need_charges=4, tour_features=True)
-    torch.manual_seed(0)
-    model = GraphActorCritic(net).eval()
-    assert model.a_in.in_features == action_width(4, False, True)
-    path = tmp_path / "tf.pt"
-    save_checkpoint(path, {"method": "graphppo", "layout": dict(GRAPH_LAYOUT), "net": net.to_dict(),
-                           "model": model.state_dict()})
-    loaded, _ = load_model(path)
-    assert loaded.cfg == net
-    actor = NumpyActor(loaded)
-    for k, sim in enumerate(_decisions(2)):
-        g = GraphBuilder.for_net(sim, loaded.cfg).build()
-        with torch.inference_mode():
-            theirs = model(collate([g]), value=False)[0][0, :len(g.actions)].numpy()
-        np.testing.assert_allclose(actor.logits(g), theirs, rtol=1e-4, atol=5e-4)
-        if k > 30:
-            break
-    # earlier checkpoints have no such key: no tour feature
-    assert NetConfig(**{k: v for k, v in net.to_dict().items() if k != "tour_features"}).tour_features is False

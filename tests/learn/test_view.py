@@ -6,9 +6,7 @@ import numpy as np
 import torch
 
 from etruck_opt.generate import generate_instance
-from etruck_opt.learn.graph_net import GraphActorCritic, NetConfig
-from etruck_opt.learn.graph_obs import GraphBuilder, collate
-from etruck_opt.learn.numpy_actor import NumpyActor
+from etruck_opt.learn.graph_obs import GraphBuilder
 from etruck_opt.network import synthetic
 from etruck_opt.sim.engine import DONE, ROUTING, Simulator
 
@@ -68,17 +66,3 @@ def test_a_small_view_holds_the_nearest_trucks_and_keeps_the_fleets_stations_and
         np.testing.assert_array_equal(g.a_feat, full.a_feat)
         seen += 1
     assert seen > 10
-
-
-def test_the_numpy_actor_agrees_with_torch_on_a_view():
-    net = NetConfig(need_charges=4, view_trucks=3)
-    torch.manual_seed(0)
-    model = GraphActorCritic(net).eval()
-    actor = NumpyActor(model)
-    for k, sim in enumerate(_decisions(2)):
-        g = GraphBuilder.for_net(sim, net).build()
-        with torch.inference_mode():
-            theirs = model(collate([g]), value=False)[0][0, :len(g.actions)].numpy()
-        np.testing.assert_allclose(actor.logits(g), theirs, rtol=1e-4, atol=5e-4)
-        if k > 20:
-            break
