@@ -491,13 +491,21 @@ class GraphPPOTrainer:
 
 def load_model(path: str | os.PathLike, best: bool = True) -> tuple[GraphActorCritic, dict]:
     """A trained GraphActorCritic from a checkpoint (its best validated weights by default)."""
+    from ..errors import InstanceError
+
     data = load_checkpoint(path, method="graphppo", layout=dict(GRAPH_LAYOUT))
     try:
         net = NetConfig(**data.get("net", {}))
     except TypeError:
-        from ..errors import InstanceError
-
         raise InstanceError(path, "net", "unknown network configuration") from None
+    for key, default in NetConfig().to_dict().items():  # a foreign or edited file: its values' kinds
+        value = getattr(net, key)
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise InstanceError(path, f"net.{key}", f"must be true or false, not {value!r}")
+        if not isinstance(default, bool) and (not isinstance(value, int) or isinstance(value, bool) or value < 0
+                                              or (value == 0 and default > 0)):
+            raise InstanceError(path, f"net.{key}", f"must be a whole number ≥ {1 if default > 0 else 0}, "
+                                                    f"not {value!r}")
     model = GraphActorCritic(net)
     load_state(model, data["best_model"] if best and "best_model" in data else data["model"], path)
     model.eval()

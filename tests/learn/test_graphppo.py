@@ -193,6 +193,15 @@ def test_corrupted_or_foreign_checkpoints_give_instance_errors(tmp_path):
     save_checkpoint(tmp_path / "other.pt", {k: v for k, v in data.items() if k not in ("format", "version")})
     with pytest.raises(InstanceError, match="layout"):
         load_model(tmp_path / "other.pt")
+    # a network configuration of the wrong kinds (an edited file)
+    for key, value, why in (("view_trucks", -1, "whole number"), ("view_trucks", "abc", "whole number"),
+                            ("tour_features", 1, "true or false"), ("hidden", 0, "whole number ≥ 1")):
+        edited = {k: v for k, v in data.items() if k not in ("format", "version")}
+        edited["layout"] = load_checkpoint(tmp_path / "tiny.pt")["layout"]
+        edited["net"] = {**edited["net"], key: value}
+        save_checkpoint(tmp_path / "edited.pt", edited)
+        with pytest.raises(InstanceError, match=f"net.{key}.*{why}"):
+            load_model(tmp_path / "edited.pt")
     # a pickled object is refused by weights_only loading
     import pickle
 
