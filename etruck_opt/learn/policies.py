@@ -139,8 +139,9 @@ class GraphPPOPolicy:
 
     One guard for every checkpoint: a charge after which the truck could not drive anywhere (it
     must leave a charger once charged, so the truck would fail there) is never chosen while another
-    action remains (`_stranding`). The logits of the other actions are untouched, so the guard
-    changes a decision only where the network's choice would have failed its truck."""
+    action remains (`_logits`, with `sim.actions.strands`). The logits of the other actions are
+    untouched, so the guard changes a decision only where the network's choice would have failed
+    its truck."""
 
     name = "graphppo"
 
