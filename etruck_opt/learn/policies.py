@@ -207,7 +207,12 @@ class GraphPPOPolicy:
         charge = np.flatnonzero(g.actions >= sp.charge0)
         if len(charge) == 0:
             return logits
-        bad = [j for j in charge.tolist() if strands(sim, i, charged_energy(sim, i, self._hours(sp, g, j)))]
+        energy = {j: charged_energy(sim, i, self._hours(sp, g, j)) for j in charge.tolist()}
+        bad = []
+        for j in sorted(energy, key=energy.__getitem__):  # stranding is monotone in the energy:
+            if not strands(sim, i, energy[j]):  # the first charge that does not strand ends the search
+                break
+            bad.append(j)
         if bad and len(bad) < len(logits):
             logits = logits.copy()
             logits[bad] = -np.inf

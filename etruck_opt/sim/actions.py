@@ -219,7 +219,8 @@ def charged_energy(sim: Any, i: int, hours: float) -> float:
 
 def strands(sim: Any, i: int, energy: float) -> bool:
     """Whether truck i, leaving its node with `energy` after a charge (it must then drive on), would
-    have no feasible drive: such a charge ends the truck with "no feasible action"."""
+    have no feasible drive: such a charge ends the truck with "no feasible action". Every drive rule
+    is a threshold on the energy, so more energy never strands a truck that less did not."""
     acts: list[int] = []
     _drives(sim, i, energy, acts, [], [])
     return not acts

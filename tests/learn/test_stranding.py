@@ -41,6 +41,7 @@ def test_strands_predicts_the_simulators_failure_exactly():
     seen = {True: 0, False: 0}
     for sim, i, charges in _port_states(range(12)):
         sp = sim.space
+        outcome = []
         for a in charges:
             e = charged_energy(sim, i, sp.durations[a - sp.charge0])
             assert abs(e - sim.est_energy[sim.feasible.index(a)]) < 1e-9  # the simulator's own timing
@@ -49,6 +50,10 @@ def test_strands_predicts_the_simulators_failure_exactly():
             failed = after.fail_reason[i] == "no feasible action"
             assert strands(sim, i, e) == failed
             seen[failed] += 1
+            outcome.append((e, failed))
+        # monotone in the energy: the stranding charges are the lowest ones
+        by_energy = [f for _, f in sorted(outcome)]
+        assert by_energy == sorted(by_energy, reverse=True)
     assert seen[True] and seen[False]  # both outcomes occur in these episodes
 
 
