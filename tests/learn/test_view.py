@@ -30,6 +30,10 @@ def _where(sim, i: int) -> int:
 
 def test_a_view_as_large_as_the_fleet_changes_nothing():
     for k, sim in enumerate(_decisions(0, trucks=5)):
+        alive = np.flatnonzero(np.asarray(sim.status) < DONE)
+        if sim.active >= 0:  # the view itself, asked for as many trucks as there are, keeps them all
+            wide = GraphBuilder(sim, 4, view_trucks=len(alive))
+            np.testing.assert_array_equal(wide._view(np.asarray(sim.status), alive, sim.active), alive)
         a, b = GraphBuilder(sim, 4).build(), GraphBuilder(sim, 4, view_trucks=5).build()
         for t in a.x:
             np.testing.assert_array_equal(a.x[t], b.x[t])
