@@ -1,5 +1,6 @@
 """The hybrid genetic search on the exact route cost: the brute-force optimum of tiny pools, never
 worse than its start, seeded, within its time limit, and its parts (split, crossover, population)."""
+import dataclasses
 import itertools
 import random
 import time
@@ -82,6 +83,22 @@ def test_the_time_limit_is_kept():
     res = HGS(prob, seed=0).solve(Deadline(0.6), start)
     assert time.perf_counter() - t < 0.6 + 0.3
     assert res.routes is not None and res.cost <= res.start_cost + 1e-9
+
+
+def test_the_deadline_only_cuts_the_trajectory():
+    """Nothing in the search is paced by the clock: a run stopped by its deadline after k offspring
+    found what a run of k offspring without a deadline finds, in the same order (its last
+    offspring may have been cut mid-education), so a longer time limit never ends worse."""
+    prob = Problem(_pool(10, 25, 30.0))
+    start = construct_routes(prob)[0]
+    params = HGSParams(initial=10)
+    timed = HGS(prob, params, seed=3).solve(Deadline(5.0), start)
+    assert timed.iterations >= 5
+    counted = HGS(Problem(_pool(10, 25, 30.0)), dataclasses.replace(params, max_iterations=timed.iterations),
+                  seed=3).solve(Deadline(120.0), start)
+    a, b = [c for _, c in timed.trace], [c for _, c in counted.trace]
+    assert a[:-1] == b[:len(a) - 1]
+    assert counted.cost <= timed.cost + 1e-9
 
 
 def test_split_is_the_best_cut_of_the_tour():

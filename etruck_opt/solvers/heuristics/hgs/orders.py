@@ -14,18 +14,21 @@ from ..problem import Problem
 from .params import HGSParams
 from .solver import HGS
 
+CONSTRUCT_SHARE = 0.25  # of the time limit, at most, for the sweep construction (all its starts, at 320 deliveries)
+
 
 def hgs_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: str | None = None,
                max_chargers_per_leg: int = 2, n_starts: int = 8, params: HGSParams | None = None,
                verbose: bool = False) -> OrderSearch:
-    """Orders for every unit: the construction (a tenth of the time at most), then the search until
+    """Orders for every unit: the construction (a quarter of the time at most: cut shorter, it would
+    start short runs elsewhere than long ones), then the search until
     `time_limit` less `charging_reserve_s`, kept for the exact charging. "infeasible" only when the
     construction proves a delivery unservable; no routes in the time is "time_limit"."""
     del verbose  # the search prints nothing; kept for the signature `ortools_orders` has
     t0 = time.perf_counter()
     tl = float(time_limit)
     prob = Problem(inst, mode, K=max_chargers_per_leg)
-    routes, c0, bad = construct_routes(prob, n_starts, deadline=t0 + 0.1 * tl)
+    routes, c0, bad = construct_routes(prob, n_starts, deadline=t0 + CONSTRUCT_SHARE * tl)
     if bad:
         return OrderSearch(prob, None, "infeasible", prob.unservable_reason(bad), {}, t0)
     reserve = charging_reserve_s(prob, routes or [[0]] * 3, tl)

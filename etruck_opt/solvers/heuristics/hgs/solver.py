@@ -2,7 +2,11 @@
 tours, split and educated), then offspring by tournament + ordered crossover + split (or, for a
 share of them, ruin and recreate of one parent: cheap at scale) + education,
 survivor selection by cost and diversity, restarts after a stall; the best feasible solution is
-kept throughout (anytime) and returned at the deadline or after `max_iterations` offspring."""
+kept throughout (anytime) and returned at the deadline or after `max_iterations` offspring.
+
+Every choice of the search is paced by its work (route-cost DP runs), never by the clock or the time
+limit: a seed fixes the whole trajectory, and the deadline only cuts it, so a longer limit never
+ends on a worse plan."""
 from __future__ import annotations
 
 import random
@@ -64,17 +68,23 @@ class HGS:
         self.seed = seed
         self.pool_units = prob.pool_units
         self.ev = RouteEval(prob.units[self.pool_units[0]]) if self.pool_units else None
-        self._spent = [0.0, 0.0]  # seconds spent on crossover / ruin-and-recreate offspring
+        self._spent = [0, 0]  # work (DP runs) spent on crossover / ruin-and-recreate offspring
         self._made = [0, 0]
 
-    def _crossover_probability(self, adaptive: bool) -> float:
-        """The chance that the next offspring comes from crossover: `crossover_share` of the
-        offspring, or (when time bounds the run) of the time, by the mean time of each kind so far."""
+    def _crossover_probability(self) -> float:
+        """The chance that the next offspring comes from crossover: `crossover_share` of the work,
+        by the mean work of each kind so far (a crossover child costs a full education at scale)."""
         share = self.params.crossover_share
-        if not adaptive or min(self._made) == 0 or share <= 0.0 or share >= 1.0:
+        if min(self._made) == 0 or share <= 0.0 or share >= 1.0:
             return share
-        tx, tm = self._spent[0] / self._made[0], self._spent[1] / self._made[1]
-        return share * tm / max(1e-12, share * tm + (1.0 - share) * tx)
+        tx, tm = max(1, self._spent[0]) / self._made[0], max(1, self._spent[1]) / self._made[1]
+        return share * tm / (share * tm + (1.0 - share) * tx)
+
+    def init_work(self, start_work: int) -> int:
+        """The DP runs the initial population may take: `initial_work` of the start's education, at
+        least `initial_min_work` (what a small instance needs for all `initial` individuals)."""
+        p = self.params
+        return max(p.initial_min_work, int(p.initial_work * start_work))
 
     def _assemble(self, trucks: list[list[int]], ind: Individual) -> list[list[int]]:
         routes = [list(r) for r in trucks]
@@ -87,7 +97,7 @@ class HGS:
         population with (a construction), whose cost the result never exceeds."""
         t0 = time.perf_counter()
         prob, p = self.prob, self.params
-        self._spent, self._made = [0.0, 0.0], [0, 0]
+        self._spent, self._made = [0, 0], [0, 0]
         trucks = _truck_routes(prob, deadline, self.seed)
         given = INF if start is None else prob.total(start)
         if start is not None:  # a truck keeps the start's order where that is cheaper
@@ -123,26 +133,27 @@ class HGS:
                 trace.append((time.perf_counter() - t0, ind.cost + truck_cost))
             return ind
 
+        start_work = 0
         if start is not None:
             pool_routes = [list(start[k]) for k in self.pool_units if start[k]]
             sc = ev.total(pool_routes)
             if sc < INF:
                 best = Individual(tuple(tuple(r) for r in pool_routes), sc)
                 trace.append((time.perf_counter() - t0, sc + truck_cost))
+                before_runs = ev.dp_runs
                 offer(pool_routes)
-
-        init_deadline = deadline.share(p.initial_share)
+                start_work = ev.dp_runs - before_runs
+        budget = self.init_work(start_work)
         maker = TourMaker(prob, self.rng, p.random_share)
-
-        adaptive = p.max_iterations is None  # time-dependent choices only when time bounds the run
 
         def populate() -> None:
             made = tries = 0
-            began = time.perf_counter()
-            while made < p.initial and tries < 4 * p.initial and not init_deadline.passed():
+            began = ev.dp_runs
+            while made < p.initial and tries < 4 * p.initial and not out_of_time():
                 # at scale an individual from a giant tour costs much education: stop when the next
-                # would not fit the initial share (the main loop then grows the population)
-                if adaptive and tries and (time.perf_counter() - began) / tries > init_deadline.left():
+                # would not fit the initial work (the main loop then grows the population)
+                spent = ev.dp_runs - began
+                if spent >= budget or (tries and spent / tries > budget - spent):
                     break
                 tries += 1
                 routes = split(maker.tour(), ev, len(self.pool_units), out_of_time)
@@ -158,28 +169,27 @@ class HGS:
                     break
             it += 1
             before = best.cost if best is not None else INF
-            began = time.perf_counter()
-            if len(pop) >= 2 and self.rng.random() < self._crossover_probability(adaptive):
+            began = ev.dp_runs
+            if len(pop) >= 2 and self.rng.random() < self._crossover_probability():
                 a, b = pop.tournament(), pop.tournament()
                 child = ordered_crossover(a.giant_tour, b.giant_tour, self.rng)
                 routes = split(child, ev, len(self.pool_units), out_of_time)
                 if routes is not None:
                     offer(routes)
-                self._spent[0] += time.perf_counter() - began
+                self._spent[0] += ev.dp_runs - began
                 self._made[0] += 1
             else:
                 a = pop.tournament()
                 routes = mutate.apply(a.routes)
                 if routes is not None:
                     offer(routes, set(a.routes))
-                self._spent[1] += time.perf_counter() - began
+                self._spent[1] += ev.dp_runs - began
                 self._made[1] += 1
             stall = 0 if best is not None and best.cost < before - 1e-9 else stall + 1
             if stall >= p.restart_after:
                 restarts += 1
                 stall = 0
                 pop.clear()
-                init_deadline = deadline.share(p.initial_share)
                 populate()
         if best is None:
             return HGSResult(None, INF, given, it, restarts, ev.calls, ev.dp_runs, trace)
