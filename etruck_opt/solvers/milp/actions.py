@@ -225,3 +225,18 @@ def drop_idle_visit(ctx: Ctx, spec: TruckSpec, acts: list) -> bool:
         elif a[0] == "charge":
             b = max(b, a[2]) if a[3] is None else ctx.curves[a[1]].table(cap).energy_after(b, a[3])
     return False
+
+
+def late_in(ctx: Ctx, steps: dict, kept: list[TruckSpec]) -> dict[int, tuple[float, str]]:
+    """The trucks of `kept` whose replayed finish passes their limit: truck → (hours late, reason)."""
+    out = {}
+    for s in kept:
+        finish = steps[s.index][-1].time_h if steps[s.index] else s.t0
+        limit, name = min((s.horizon, "max_time_h"), (s.max_finish if s.max_finish is not None else INF,
+                                                     "max_duration_h"))
+        if finish > limit + 1e-6:
+            why = (f"truck {ctx.inst.trucks[s.index].id}: queues at its stations push its finish to "
+                   f"{finish:.4g} h, past {name} = {limit:g} (stations still over capacity when the port "
+                   "loop ended)")
+            out[s.index] = (finish - limit, why)
+    return out

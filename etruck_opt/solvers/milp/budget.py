@@ -30,6 +30,8 @@ EXACT_MIN_S = 5.0
 REPLAN_SHARE = 0.05  # one truck re-planned around the others: this share of the time limit + REPLAN_EXTRA_S
 REPLAN_EXTRA_S = 1.0
 IMPROVE_RESERVE = 0.03  # share of the time limit kept free at the end of the improvement pass (at least 1 s)
+LATE_SHARE = 0.25  # heavy contention: this share of the time limit is kept from the port loop for the trucks
+# the replay finds late (`late`: each re-planned around the others' replayed port use)
 
 # the anytime driver (`driver`)
 INCUMBENT_SHARE = 0.2  # share of the time for the trucks' incumbents (flexible orders improved on the exact cost)
@@ -39,4 +41,7 @@ FINISH_RESERVE_S = 0.15  # kept back for the plan's actions and nominal replay: 
 FINISH_PER_TRUCK_S = 0.003
 TOUR_K_SHARE = 0.1  # the minimum-energy-tour bound on charger stops: this share of the time limit,
 TOUR_K_MAX_S = 2.0  # and at most this many seconds
-DECOUPLED_SHARE = 0.6  # with ports to share: at most this share of the time for the trucks alone
+DECOUPLED_SHARE = 0.6  # with ports to share: at most this share of the time for the trucks alone,
+PORT_PER_TRUCK_S = 0.04  # less when the port loop would then have under this per truck (its in-order DP
+# re-plan takes about 20 ms a truck at 1,000 trucks, a late truck's re-plan and replay about 130 ms),
+DECOUPLED_MIN_SHARE = 0.3  # but never under this share

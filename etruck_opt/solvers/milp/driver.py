@@ -8,8 +8,9 @@ from ...errors import SolverError
 from ...plan import Plan, TruckRoute
 from ..core.deadline import Deadline
 from ..core.result import SolveResult
-from .actions import drop_idle_visit, fleet_replay, make_safe, plan_actions
+from .actions import drop_idle_visit, make_safe, plan_actions
 from .budget import (
+    DECOUPLED_MIN_SHARE,
     DECOUPLED_SHARE,
     FINISH_PER_TRUCK_S,
     FINISH_RESERVE_S,
@@ -18,16 +19,18 @@ from .budget import (
     INCUMBENT_SHARE,
     MIN_SOLVE_S,
     NO_INCUMBENT_WEIGHT,
+    PORT_PER_TRUCK_S,
     TOUR_K_MAX_S,
     TOUR_K_SHARE,
 )
 from .context import Ctx
 from .hints import order_hints
 from .incumbent import Incumbent, Incumbents
+from .late import replan_late, replay_in_time
 from .portfolio import diagnose, solve_truck
 from .ports import PortCoupling, station_conflicts
 from .specs import flexible_spec, n_deliveries, sequential_spec, tour_k_min
-from .types import FULL_DFJ, INF, Settings, TruckSolution, TruckSpec, check_options
+from .types import FULL_DFJ, Settings, TruckSolution, TruckSpec, check_options
 
 
 def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: str = "milp",
@@ -97,7 +100,10 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
     todo.sort(key=lambda s: (s.index in incs, -_room(incs.get(s.index))))
     weights = [1.0 if s.index in incs else NO_INCUMBENT_WEIGHT for s in todo]
     # the trucks alone, then the ports with what is left ("decoupled first, ports as time allows")
-    alone = work.share(DECOUPLED_SHARE) if settings.port_capacity and len(specs) > 1 else work
+    alone = work
+    if settings.port_capacity and len(specs) > 1:  # the port loop's re-plans need time per truck
+        need = PORT_PER_TRUCK_S * len(specs) / max(1e-9, work.left())
+        alone = work.share(min(DECOUPLED_SHARE, max(DECOUPLED_MIN_SHARE, 1.0 - need)))
     for k, spec in enumerate(todo):
         inc = incs.get(spec.index)
         r = seconds = None
@@ -178,7 +184,12 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
             pass
         acts_by[spec.index] = acts
     planned = [s for s in planned if s.index in acts_by]
-    steps, late = replay_in_time(ctx, planned, acts_by, budget.before(FINISH_RESERVE_S))
+    finish = budget.before(FINISH_RESERVE_S)
+    # late trucks offered back with their own plans, then re-planned around the others' replayed
+    # port use (half the time left each, when the DP can re-plan them)
+    steps, late = replay_in_time(ctx, planned, acts_by, finish.share(0.5) if ports.dp is not None else finish)
+    if late and ports.dp is not None:
+        steps = replan_late(ctx, planned, late, acts_by, steps, sols, ports.dp, settings.discrete, finish)
     if late:  # queues the port loop had no time to remove push these trucks past their limits
         unplanned.update(late)
         dropped = True
@@ -202,47 +213,6 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
             ("port_repairs", ports.n_repairs), ("port_improved", ports.n_improved), ("pwl_error_kwh", pwl_err),
             ("incumbent_routes", n_inc), ("unplanned", len(unplanned)))
     return done(status, reason, obj, bound, routes, info)
-
-
-def replay_in_time(ctx: Ctx, planned: list[TruckSpec], acts_by: dict[int, list],
-                    budget: Deadline) -> tuple[dict, dict[int, str]]:
-    """The nominal replay of the planned trucks, without those whose replayed finish (queues
-    included) passes their max_duration_h or the horizon: (steps per truck, late truck → reason).
-
-    Leaving a truck out never delays another (FCFS), so the late ones are left out until none is.
-    Dropping every late truck of a pass at once leaves out more than needed (one left out may make
-    another in time), so the left-out trucks are then offered back one by one, least late first,
-    and each stays when the whole replay stays in time; this stops at the deadline."""
-    def late_in(steps: dict, kept: list[TruckSpec]) -> dict[int, tuple[float, str]]:
-        out = {}
-        for s in kept:
-            finish = steps[s.index][-1].time_h if steps[s.index] else s.t0
-            limit, name = min((s.horizon, "max_time_h"), (s.max_finish if s.max_finish is not None else INF,
-                                                         "max_duration_h"))
-            if finish > limit + 1e-6:
-                why = (f"truck {ctx.inst.trucks[s.index].id}: queues at its stations push its finish to "
-                       f"{finish:.4g} h, past {name} = {limit:g} (stations still over capacity when the port "
-                       "loop ended)")
-                out[s.index] = (finish - limit, why)
-        return out
-
-    late: dict[int, tuple[float, str]] = {}
-    while True:
-        kept = [s for s in planned if s.index not in late]
-        steps = fleet_replay(ctx, kept, acts_by)
-        new = late_in(steps, kept)
-        if not new:
-            break
-        late.update(new)
-    for i in sorted(late, key=lambda j: late[j][0]):
-        if budget.left() <= 0:
-            break
-        trial = [s for s in planned if s.index not in late or s.index == i]
-        trial_steps = fleet_replay(ctx, trial, acts_by)
-        if not late_in(trial_steps, trial):
-            del late[i]
-            steps = trial_steps
-    return steps, {i: why for i, (_, why) in late.items()}
 
 
 def _with_bound(r: SolveResult, objective: float, *bounds: float | None, mip_gap: float) -> SolveResult:

@@ -5,11 +5,13 @@ charging intervals than ports: conflicts among at most `max_exact` trucks are me
 model with FCFS ordering binaries per pair of charging slots (and "still charging when the other
 starts" binaries for P ≥ 2 ports); larger ones are repaired: the truck that starts charging last
 is re-planned around every other truck's visits (no queue, else waiting behind them). With more
-than 2·max_exact trucks in the first round's conflicts the whole fleet is re-planned in the order
-of the first charges; one-truck repairs of a station that repeat more than REPAIR_CAP times (they
-can cycle) trigger that once more, then the station is given up. A charger passed without
-charging still takes a port for an instant (PORT_SEP). Time left goes to re-planning each
-repaired truck around all the others, kept when it finishes earlier.
+than 2·max_exact trucks in the first round's conflicts the whole fleet is re-planned in the
+order of the first charges; when that leaves stations over
+capacity, a share of the time is kept for the trucks the replay will find late (`late`). One-truck
+repairs of a station that repeat more than REPAIR_CAP times (they can cycle) trigger that once
+more, then the station is given up. A charger passed without charging still takes a port for an
+instant (PORT_SEP). Time left goes to re-planning each repaired truck around all the others, kept
+when it finishes earlier.
 """
 from __future__ import annotations
 
@@ -19,8 +21,9 @@ from dataclasses import replace
 import numpy as np
 
 from ..core.windows import start_times
+from .actions import fleet_replay, late_in, make_safe, plan_actions
 from .arc_model import Model
-from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, MIN_SOLVE_S, REPLAN_EXTRA_S, REPLAN_SHARE
+from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, LATE_SHARE, MIN_SOLVE_S, REPLAN_EXTRA_S, REPLAN_SHARE
 from .context import Ctx
 from .incumbent import Incumbents
 from .specs import flexible_spec, sequential_spec
@@ -73,6 +76,44 @@ def blocked_intervals(ctx: Ctx, sols: dict[int, TruckSolution], truck: int, tol:
         arrived = {ch.slot: ch.A for leg in s.legs for ch in leg.charges}
         for c, S, E, slot in s.visits:  # passing without charging holds a port for an instant
             by_c.setdefault(c, []).append((S, max(E, S + PORT_SEP), min(arrived.get(slot, S), S)))
+    return full_windows(ctx, by_c, tol)
+
+
+def replay_holds(ctx: Ctx, steps: dict[int, list]) -> dict[int, list]:
+    """Per charger, the (start, end, arrival) hours in which each truck of a nominal replay
+    (`actions.fleet_replay`'s steps) holds a port: from the end of its queue wait until it drives
+    on (or its route ends); a pass without charging holds one for PORT_SEP."""
+    index, by_c = ctx.inst.network.index, {}
+    for st in steps.values():
+        k, A, S, last = -1, 0.0, 0.0, 0.0
+        for step in st:
+            if step.kind == "drive":
+                if k >= 0:
+                    by_c.setdefault(k, []).append((S, max(last, S + PORT_SEP), A))
+                k = ctx.charger_at.get(index[step.node], -1)
+                A = S = step.time_h
+            elif step.kind == "charge" and k >= 0:
+                S = step.time_h - step.hours
+            last = step.time_h
+        if k >= 0:
+            by_c.setdefault(k, []).append((S, max(last, S + PORT_SEP), A))
+    return by_c
+
+
+def replay_late(ctx: Ctx, by_index: dict[int, TruckSpec], sols: dict[int, TruckSolution]) -> bool:
+    """Whether the nominal replay of these solutions (continuous charges) finds a truck past its limit."""
+    specs = [by_index[t] for t in sols]
+    acts = {}
+    for spec in specs:
+        acts[spec.index] = [] if spec.empty else plan_actions(ctx, spec, sols[spec.index])
+        make_safe(ctx, spec, acts[spec.index], False)
+    return bool(late_in(ctx, fleet_replay(ctx, specs, acts), specs))
+
+
+def full_windows(ctx: Ctx, by_c: dict[int, list], tol: float = 1e-9) -> dict[int, list]:
+    """The windows (open, close, last arrival) in which the holds `by_c` (charger → (start, end,
+    arrival)) take every port of a charger; last arrival: the latest arrival of the holds that
+    start inside (FCFS: who may wait behind them)."""
     out: dict[int, list] = {}
     for c, ivs in by_c.items():
         P = ctx.ports[c]
@@ -291,9 +332,13 @@ class PortCoupling:
             if self.rounds == 1 and len(involved) > 2 * settings.max_exact:
                 # heavy contention: trucks in order of their first charge, each around the fixed ones
                 self.heavy = True
-                self.n_repairs += replan_in_order(ctx, self.by_index, self.sols, settings, self.deadline, self.repaired,
-                                                 self.dp)
+                keep = LATE_SHARE * settings.time_limit if self.dp is not None else 0.0
+                self.n_repairs += replan_in_order(ctx, self.by_index, self.sols, settings, self.deadline - keep,
+                                                 self.repaired, self.dp)
                 self.n_solves += len(involved)
+                if keep and station_conflicts(ctx, self.sols) and replay_late(ctx, self.by_index, self.sols):
+                    # its queues would make trucks late: time is kept for them (`late`)
+                    self.deadline = max(time.perf_counter(), self.deadline - keep)
                 continue
             self._widen(conflicts)
             exact, to_repair = self._merge(conflicts)

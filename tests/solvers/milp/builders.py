@@ -54,3 +54,32 @@ def assert_agrees(inst, plan, tol=1e-6):
             assert row[0] == pytest.approx(s.time_h, abs=tol)
             assert row[4] == pytest.approx(s.energy_after_kwh, abs=tol)
     return m
+
+
+def queue_at_one_port(n: int = 14, max_h: float | None = None):
+    """n trucks from staggered starts (1 h + 0.05 h·i to the charger c) must all charge at the
+    one-port charger c (0.4 h each) on their way to d: a heavy conflict (more than 2·max_exact
+    trucks), re-planned in order; a second station c2 is a 0.5 h detour."""
+    from tests.solvers.milp.builders import instance, linear, network, truck
+
+    starts = [f"s{i}" for i in range(n)]
+    names = starts + ["c", "c2", "d"]
+    N = len(names)
+    t = [[50.0] * N for _ in range(N)]
+    e = [[500.0] * N for _ in range(N)]
+    for a in range(N):
+        t[a][a], e[a][a] = 0.0, 0.0
+    ix = {v: k for k, v in enumerate(names)}
+
+    def edge(u, v, hours, kwh):
+        t[ix[u]][ix[v]] = t[ix[v]][ix[u]] = hours
+        e[ix[u]][ix[v]] = e[ix[v]][ix[u]] = kwh
+
+    for i, s in enumerate(starts):
+        edge(s, "c", 1.0 + 0.05 * i, 60.0)
+        edge(s, "c2", 1.25 + 0.05 * i, 60.0)
+    edge("c", "d", 1.0, 60.0)
+    edge("c2", "d", 1.25, 60.0)
+    edge("c", "c2", 0.25, 5.0)
+    trucks = [truck(f"T{i}", s, ["d"], max_h=max_h) for i, s in enumerate(starts)]
+    return instance(network(names, t, e), [linear("c"), linear("c2")], trucks, name="one-port-queue")

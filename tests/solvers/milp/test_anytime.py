@@ -185,7 +185,7 @@ def test_late_trucks_left_out_are_offered_back_when_the_others_leave_room(monkey
     from types import SimpleNamespace as NS
 
     from etruck_opt.solvers.core.deadline import Deadline
-    from etruck_opt.solvers.milp import driver
+    from etruck_opt.solvers.milp import late as late_trucks
 
     def replay(ctx, kept, acts_by):  # FCFS at one port, 10 h charges, arrivals in index order
         t, out = 0.0, {}
@@ -194,12 +194,12 @@ def test_late_trucks_left_out_are_offered_back_when_the_others_leave_room(monkey
             out[s.index] = [NS(time_h=t)]
         return out
 
-    monkeypatch.setattr(driver, "fleet_replay", replay)
+    monkeypatch.setattr(late_trucks, "fleet_replay", replay)
     ctx = NS(inst=NS(trucks=[NS(id="A"), NS(id="B"), NS(id="C")]))
     specs = [NS(index=0, t0=0.0, horizon=100.0, max_finish=None), NS(index=1, t0=0.0, horizon=19.0, max_finish=None),
              NS(index=2, t0=0.0, horizon=25.0, max_finish=None)]
-    steps, late = driver.replay_in_time(ctx, specs, {}, Deadline(10.0))
+    steps, late = late_trucks.replay_in_time(ctx, specs, {}, Deadline(10.0))
     assert sorted(late) == [1] and "truck B" in late[1] and "past max_time_h = 19" in late[1]
     assert sorted(steps) == [0, 2] and steps[2][-1].time_h == 20.0
-    _, late = driver.replay_in_time(ctx, specs, {}, Deadline(0.0))  # no time to offer them back
+    _, late = late_trucks.replay_in_time(ctx, specs, {}, Deadline(0.0))  # no time to offer them back
     assert sorted(late) == [1, 2]

@@ -1,6 +1,8 @@
 """Port capacity: the intervals in which a charger's ports are all taken, and the re-plans around them."""
 import pytest
 
+from tests.solvers.milp.builders import queue_at_one_port
+
 
 def test_blocked_intervals_count_visits_without_charge():
     from types import SimpleNamespace
@@ -19,35 +21,6 @@ def test_blocked_intervals_count_visits_without_charge():
     assert out[1] == [(2.0, 3.0, 2.0)]  # both ports of charger 1 busy; the last to start came at 2.0
 
 
-def _queue_at_one_port(n: int = 14):
-    """n trucks from staggered starts (1 h + 0.05 h·i to the charger c) must all charge at the
-    one-port charger c (0.4 h each) on their way to d: a heavy conflict (more than 2·max_exact
-    trucks), re-planned in order; a second station c2 is a 0.5 h detour."""
-    from tests.solvers.milp.builders import instance, linear, network, truck
-
-    starts = [f"s{i}" for i in range(n)]
-    names = starts + ["c", "c2", "d"]
-    N = len(names)
-    t = [[50.0] * N for _ in range(N)]
-    e = [[500.0] * N for _ in range(N)]
-    for a in range(N):
-        t[a][a], e[a][a] = 0.0, 0.0
-    ix = {v: k for k, v in enumerate(names)}
-
-    def edge(u, v, hours, kwh):
-        t[ix[u]][ix[v]] = t[ix[v]][ix[u]] = hours
-        e[ix[u]][ix[v]] = e[ix[v]][ix[u]] = kwh
-
-    for i, s in enumerate(starts):
-        edge(s, "c", 1.0 + 0.05 * i, 60.0)
-        edge(s, "c2", 1.25 + 0.05 * i, 60.0)
-    edge("c", "d", 1.0, 60.0)
-    edge("c2", "d", 1.25, 60.0)
-    edge("c", "c2", 0.25, 5.0)
-    trucks = [truck(f"T{i}", s, ["d"]) for i, s in enumerate(starts)]
-    return instance(network(names, t, e), [linear("c"), linear("c2")], trucks, name="one-port-queue")
-
-
 def test_the_windowed_dp_keeps_out_of_the_windows_and_times_its_plan_as_the_model_does():
     import numpy as np
 
@@ -59,7 +32,7 @@ def test_the_windowed_dp_keeps_out_of_the_windows_and_times_its_plan_as_the_mode
     from etruck_opt.solvers.milp.types import Settings
     from etruck_opt.solvers.milp.windowed_dp import WindowedDP
 
-    inst = _queue_at_one_port(3)
+    inst = queue_at_one_port(3)
     ctx = Ctx(inst, Settings(time_limit=10))
     spec, _ = sequential_spec(ctx, 0)
     builder = Incumbents(ctx, None)
@@ -93,7 +66,7 @@ def test_a_heavy_conflict_is_repaired_by_the_dp_alone_and_the_simulator_agrees(m
         raise AssertionError("the MILP re-plan was not needed")
 
     monkeypatch.setattr(ports, "milp_around", no_milp)
-    inst = _queue_at_one_port(14)
+    inst = queue_at_one_port(14)
     plan = solve_instance(inst, "milp", time_limit=30)
     assert plan.status == "feasible" and not plan.unplanned and len(plan.routes) == 14
     info = dict(plan.info)
@@ -142,7 +115,7 @@ def test_the_port_loop_pairs_a_truck_by_the_chargers_of_its_current_options():
     from etruck_opt.solvers.milp.specs import sequential_spec
     from etruck_opt.solvers.milp.types import Settings
 
-    inst = _queue_at_one_port(3)
+    inst = queue_at_one_port(3)
     ctx = Ctx(inst, Settings(time_limit=10))
     by_index = {t: sequential_spec(ctx, t)[0] for t in range(3)}
     loop = PortCoupling(ctx, Settings(time_limit=10), by_index, {}, {}, None, time.perf_counter() + 10)
