@@ -49,7 +49,8 @@ def replan_late(ctx: Ctx, planned: list[TruckSpec], late: dict[int, str], acts_b
                 budget: Deadline) -> dict:
     """Re-plan the `late` trucks one at a time, in the order given, around the replayed port holds
     of the trucks kept, by the label DP; a new plan is kept when the replay with it stays in time.
-    Updates `late`, `acts_by` and `sols` in place and returns the kept trucks' steps."""
+    Updates `late` (a truck tried in vain gets why in its reason), `acts_by` and `sols` in place
+    and returns the kept trucks' steps."""
     kept = [s for s in planned if s.index not in late]
     by_index = {s.index: s for s in planned}
     for i in list(late):
@@ -58,16 +59,16 @@ def replan_late(ctx: Ctx, planned: list[TruckSpec], late: dict[int, str], acts_b
         spec = by_index[i]
         blocked = full_windows(ctx, replay_holds(ctx, {s.index: steps[s.index] for s in kept}))
         new = dp_around(dp, spec, sols[i], blocked) if blocked else None
-        if new is None:
-            continue
-        acts = plan_actions(ctx, spec, new)
-        if make_safe(ctx, spec, acts, discrete):
+        acts = None if new is None else plan_actions(ctx, spec, new)
+        if acts is None or make_safe(ctx, spec, acts, discrete):
+            late[i] += "; the label DP finds no plan around the other trucks' port use either"
             continue
         while drop_idle_visit(ctx, spec, acts):
             pass
         trial = kept + [spec]
         trial_steps = fleet_replay(ctx, trial, {**acts_by, i: acts})
         if late_in(ctx, trial_steps, trial):
+            late[i] += "; re-planned around the other trucks' port use, the replay is still late"
             continue
         kept.append(spec)
         acts_by[i], sols[i], steps = acts, new, trial_steps

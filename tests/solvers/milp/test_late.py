@@ -29,6 +29,7 @@ def test_late_trucks_are_replanned_around_the_replayed_ports_and_delay_nobody():
     before = {i: st[-1].time_h for i, st in steps.items()}
     steps = replan_late(ctx, specs, late, acts_by, steps, sols, dp, False, Deadline(10.0))
     assert sorted(late) == [5, 6, 7]
+    assert all("finds no plan around the other trucks' port use" in late[i] for i in late)
     assert sorted(steps) == [0, 1, 2, 3, 4]
     assert all(steps[i][-1].time_h == before[i] for i in before)  # nobody kept before is delayed
     assert all(st[-1].time_h <= 4.0 + 1e-9 for st in steps.values())
