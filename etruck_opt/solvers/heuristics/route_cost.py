@@ -139,6 +139,11 @@ class RouteCost:
         return max(0.0, lb) if lb < INF else 0.0
 
     # ------------------------------------------------------------------ the DP
+    def clear(self) -> None:
+        """Forget the memoised costs and prefix labels (a cost never depends on them)."""
+        self._cache.clear()
+        self._prefix.clear()
+
     def cost(self, start: int, seq: Sequence[int], end: int | None, b0: float | None = None,
              max_dur: float | None = None) -> float:
         """Driving + charging hours (inf if infeasible)."""
@@ -175,17 +180,19 @@ class RouteCost:
         n_del = len(seq)
         limit = INF if max_dur is None else max_dur + 1e-9
         unload = self.unload
-        # labels after a prefix of the deliveries do not depend on what follows: reuse them
+        # labels after a proper prefix of the deliveries do not depend on what follows: reuse them
+        # (at the last delivery the reachable-charger rule asks less than it did inside a longer route)
         p0, lev, cost, done_service = 0, np.array([min(cap, b0)]), np.array([0.0]), 0.0
         base = (start, b0, max_dur)
         pc = self._prefix
         if not trace:
-            for q in range(n_del, 0, -1):
+            for q in range(n_del - 1, 0, -1):
                 got = pc.get((base, tuple(seq[:q])))
                 if got is not None:
                     p0, (lev, cost, done_service) = q, got
                     break
         lb_left = sum(Tl[x][y] for x, y in zip(stops[p0:], stops[p0 + 1:]))
+        clean = True  # labels not yet pruned by this route's own remainder (only those may be cached)
         service_left = sum(unload[v] for v in seq[p0:])
         hist = []
         for p in range(p0, len(stops) - 1):
@@ -254,14 +261,15 @@ class RouteCost:
                                 None if j2 is None else int(j2[r])))
                 hist.append((u, v, rec))
             lev, cost = nl[fin], nc[fin]
-            if not trace and is_del and p + 1 < n_del:
+            if not trace and clean and is_del and p + 1 < n_del:
                 if len(pc) > 6000:
                     pc.clear()
                 pc[(base, tuple(seq[:p + 1]))] = (lev, cost, done_service)
             ok = cost <= slack_t
             if not ok.any():
                 return INF, []
-            if not ok.all():
+            if not ok.all():  # pruned by what this route still has to do: another route with this
+                clean = False  # prefix may need these labels, so what follows is not cached
                 if trace:
                     # keep indices aligned with hist: mark dropped labels as unusable
                     cost = np.where(ok, cost, INF)

@@ -22,3 +22,32 @@ def test_route_cost_is_a_feasible_plan(flexible_1t6s):
     assert drive_charge <= dp + 1e-6
     assert dp <= drive_charge + 0.02 * drive_charge + 0.05  # a grid of 200 levels: close to optimal
     assert ev.lower_bound(idx[t.start], seq, idx[t.end]) <= dp + 1e-9
+
+
+def test_a_route_costs_the_same_whatever_was_priced_before():
+    """The DP reuses the labels of a shared prefix. A longer route prunes labels by the time it still
+    needs, and a shorter one must not reuse them (the cost of the route found by HGS on the public
+    tc1c20s3ct3 was 5.36 h instead of 5.08 h after its extension by one delivery had been priced):
+    on pools with a duration limit, a route priced right after itself plus one more delivery
+    costs what it costs alone."""
+    import random
+
+    from etruck_opt.solvers.heuristics import Problem
+    from tests.helpers import pool_of, random_instance
+
+    differ = feasible = 0
+    for seed, dur in ((10, 30.0), (4, 20.0), (3, 25.0)):
+        prob = Problem(pool_of(random_instance(seed, 1, 25, "flexible", noise=False), max_duration_h=dur))
+        unit = prob.units[prob.pool_units[0]]
+        rng = random.Random(seed)
+        for _ in range(300):
+            r = rng.sample(prob.pool, rng.randint(3, 9))
+            x = rng.choice([c for c in prob.pool if c not in r])
+            unit.ev.clear()
+            alone = unit.cost(r)
+            unit.ev.clear()
+            unit.cost(r + [x])
+            feasible += alone < float("inf")
+            differ += abs(unit.cost(r) - alone) > 1e-9
+    assert feasible >= 40  # enough routes near the limit to mean something
+    assert differ == 0
