@@ -43,5 +43,5 @@ TOUR_K_SHARE = 0.1  # the minimum-energy-tour bound on charger stops: this share
 TOUR_K_MAX_S = 2.0  # and at most this many seconds
 DECOUPLED_SHARE = 0.6  # with ports to share: at most this share of the time for the trucks alone,
 PORT_PER_TRUCK_S = 0.04  # less when the port loop would then have under this per truck (its in-order DP
-# re-plan takes about 20 ms a truck at 1,000 trucks, a late truck's re-plan and replay about 130 ms),
+# re-plan of every truck, and a re-plan and a fleet replay for each late one: docs/benchmarks.md),
 DECOUPLED_MIN_SHARE = 0.3  # but never under this share

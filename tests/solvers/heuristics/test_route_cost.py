@@ -26,10 +26,8 @@ def test_route_cost_is_a_feasible_plan(flexible_1t6s):
 
 def test_a_route_costs_the_same_whatever_was_priced_before():
     """The DP reuses the labels of a shared prefix. A longer route prunes labels by the time it still
-    needs, and a shorter one must not reuse them (the cost of the route found by HGS on the public
-    tc1c20s3ct3 was 5.36 h instead of 5.08 h after its extension by one delivery had been priced):
-    on pools with a duration limit, a route priced right after itself plus one more delivery
-    costs what it costs alone."""
+    needs, and a shorter one must not reuse them: on pools with a duration limit, a route priced
+    right after itself plus one more delivery costs what it costs alone."""
     import random
 
     from etruck_opt.solvers.heuristics import Problem

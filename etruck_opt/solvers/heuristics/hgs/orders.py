@@ -14,7 +14,7 @@ from ..problem import Problem
 from .params import HGSParams
 from .solver import HGS
 
-CONSTRUCT_SHARE = 0.25  # of the time limit, at most, for the sweep construction (all its starts, at 320 deliveries)
+CONSTRUCT_SHARE = 0.25  # of the time limit, at most, for the sweep construction (room for all its starts at scale)
 
 
 def hgs_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: str | None = None,
