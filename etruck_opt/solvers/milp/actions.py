@@ -240,3 +240,17 @@ def late_in(ctx: Ctx, steps: dict, kept: list[TruckSpec]) -> dict[int, tuple[flo
                    "loop ended)")
             out[s.index] = (finish - limit, why)
     return out
+
+
+def route_actions(ctx: Ctx, spec: TruckSpec, sol: TruckSolution, discrete: bool) -> tuple[list, str]:
+    """The plan's actions of one truck's route: `plan_actions`, made strictly safe (`make_safe`),
+    without idle charger visits (`drop_idle_visit`); ([], why) when it cannot be made safe."""
+    if spec.empty:
+        return [], ""
+    acts = plan_actions(ctx, spec, sol)
+    why = make_safe(ctx, spec, acts, discrete)
+    if why:
+        return [], why
+    while drop_idle_visit(ctx, spec, acts):
+        pass
+    return acts, ""

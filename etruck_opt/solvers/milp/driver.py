@@ -8,7 +8,7 @@ from ...errors import SolverError
 from ...plan import Plan, TruckRoute
 from ..core.deadline import Deadline
 from ..core.result import SolveResult
-from .actions import drop_idle_visit, make_safe, plan_actions
+from .actions import route_actions
 from .budget import (
     DECOUPLED_MIN_SHARE,
     DECOUPLED_SHARE,
@@ -171,17 +171,11 @@ def solve_milp(inst: Any, settings: Settings, mode: str | None = None, method: s
     acts_by: dict[int, list] = {}
     dropped = False
     for spec in planned:
-        if spec.empty:
-            acts_by[spec.index] = []
-            continue
-        acts = plan_actions(ctx, spec, sols[spec.index])
-        why = make_safe(ctx, spec, acts, settings.discrete)
+        acts, why = route_actions(ctx, spec, sols[spec.index], settings.discrete)
         if why:
             unplanned[spec.index] = f"truck {inst.trucks[spec.index].id}: {why}"
             dropped = True
             continue
-        while drop_idle_visit(ctx, spec, acts):
-            pass
         acts_by[spec.index] = acts
     planned = [s for s in planned if s.index in acts_by]
     finish = budget.before(FINISH_RESERVE_S)

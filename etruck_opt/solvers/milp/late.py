@@ -10,7 +10,7 @@ replay stays in time.
 from __future__ import annotations
 
 from ..core.deadline import Deadline
-from .actions import drop_idle_visit, fleet_replay, late_in, make_safe, plan_actions
+from .actions import fleet_replay, late_in, route_actions
 from .context import Ctx
 from .incumbent import Incumbents
 from .ports import dp_around, full_windows, replay_holds
@@ -59,12 +59,10 @@ def replan_late(ctx: Ctx, planned: list[TruckSpec], late: dict[int, str], acts_b
         spec = by_index[i]
         blocked = full_windows(ctx, replay_holds(ctx, {s.index: steps[s.index] for s in kept}))
         new = dp_around(dp, spec, sols[i], blocked) if blocked else None
-        acts = None if new is None else plan_actions(ctx, spec, new)
-        if acts is None or make_safe(ctx, spec, acts, discrete):
+        acts, why = route_actions(ctx, spec, new, discrete) if new is not None else ([], "none")
+        if why:
             late[i] += "; the label DP finds no plan around the other trucks' port use either"
             continue
-        while drop_idle_visit(ctx, spec, acts):
-            pass
         trial = kept + [spec]
         trial_steps = fleet_replay(ctx, trial, {**acts_by, i: acts})
         if late_in(ctx, trial_steps, trial):

@@ -6,12 +6,11 @@ model with FCFS ordering binaries per pair of charging slots (and "still chargin
 starts" binaries for P ≥ 2 ports); larger ones are repaired: the truck that starts charging last
 is re-planned around every other truck's visits (no queue, else waiting behind them). With more
 than 2·max_exact trucks in the first round's conflicts the whole fleet is re-planned in the
-order of the first charges; when that leaves stations over
-capacity, a share of the time is kept for the trucks the replay will find late (`late`). One-truck
-repairs of a station that repeat more than REPAIR_CAP times (they can cycle) trigger that once
-more, then the station is given up. A charger passed without charging still takes a port for an
-instant (PORT_SEP). Time left goes to re-planning each repaired truck around all the others, kept
-when it finishes earlier.
+order of the first charges; when that leaves stations over capacity, a share of the time is kept
+for the trucks the replay will find late (`late`). One-truck repairs of a station that repeat more
+than REPAIR_CAP times (they can cycle) trigger that once more, then the station is given up. A
+charger passed without charging still takes a port for an instant (PORT_SEP). Time left goes to
+re-planning each repaired truck around all the others, kept when it finishes earlier.
 """
 from __future__ import annotations
 
@@ -21,7 +20,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..core.windows import start_times
-from .actions import fleet_replay, late_in, make_safe, plan_actions
+from .actions import fleet_replay, late_in, route_actions
 from .arc_model import Model
 from .budget import EXACT_MIN_S, EXACT_SHARE, IMPROVE_RESERVE, LATE_SHARE, MIN_SOLVE_S, REPLAN_EXTRA_S, REPLAN_SHARE
 from .context import Ctx
@@ -103,10 +102,7 @@ def replay_holds(ctx: Ctx, steps: dict[int, list]) -> dict[int, list]:
 def replay_late(ctx: Ctx, by_index: dict[int, TruckSpec], sols: dict[int, TruckSolution]) -> bool:
     """Whether the nominal replay of these solutions (continuous charges) finds a truck past its limit."""
     specs = [by_index[t] for t in sols]
-    acts = {}
-    for spec in specs:
-        acts[spec.index] = [] if spec.empty else plan_actions(ctx, spec, sols[spec.index])
-        make_safe(ctx, spec, acts[spec.index], False)
+    acts = {s.index: route_actions(ctx, s, sols[s.index], False)[0] for s in specs}
     return bool(late_in(ctx, fleet_replay(ctx, specs, acts), specs))
 
 
