@@ -17,15 +17,17 @@
    the DP's plan), the heuristic's too when they differ; the better plan is kept, so the plan is never
    worse than the heuristic's.
 
-The bound is claimed only when it is valid (`bound_is_valid`: energies nominal (α = 1), pool vehicles
-start full, no pooled delivery at a charger, no truck of the instance's own) and proven (the column
-generation ended with a complete pricing round); else the plan has no bound and is `feasible`. `optimal`
-means the bound is within `mip_gap` of the plan's objective; `infeasible`, that a delivery has no route
-even in the relaxation.
+The fleet row is capped by the most routes a plan better than `ub` can have (`_routes_at_most`). The
+bound is claimed only when it is valid (`bound_is_valid`: energies nominal (α = 1), pool vehicles start
+full, no pooled delivery at a charger, no truck of the instance's own): the LP's when the column
+generation ends, else the best of the fallbacks of `pricing.generate` (`info["bound_from"]` names it);
+else the plan has no bound and is `feasible`. `optimal` means the bound is within `mip_gap` of the plan's
+objective; `infeasible`, that a delivery has no route even in the relaxation.
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any
 
@@ -47,8 +49,10 @@ from .pricing import generate
 from .relaxed import Relaxation, subset_bound
 
 HEURISTIC_SHARE = 0.25  # of the time limit for the heuristic plan (the order layer)
-COLUMN_SHARE = 0.6  # of the time left for the column generation (up to SMALL deliveries; COLUMN_SHARE_LARGE beyond:
-COLUMN_SHARE_LARGE = 0.25  # a proof is less likely there, and the search gets what is left when none comes)
+COLUMN_SHARE = 0.6  # of the time left for the column generation (up to PROOF_SIZE deliveries; COLUMN_SHARE_LARGE
+COLUMN_SHARE_LARGE = 0.25  # beyond: a proof is less likely there, and the search gets what is left when none comes)
+PROOF_SIZE = 20  # deliveries up to which exact pricing rounds take seconds, so a proof is likely within a minute
+FIX_SHARE = 0.5  # of the time left after the column share that the reduced-cost fixing may still take
 BOUND_SHARE = 0.5  # of the time left then for the integer bound (the rest: the lazy costing of the plan)
 # battery grid of the relaxation: its work per state grows with grid × (chargers² + chargers + 1), so the
 # grid is this work over that count, within GRID_RANGE (a larger budget up to SMALL deliveries)
@@ -95,6 +99,16 @@ def bound_is_valid(prob: Problem) -> str:
     if any(d in chargers for d in prob.pool):
         return "a pooled delivery is at a charger"
     return ""
+
+
+def _routes_at_most(rel: Relaxation, dels: list[int], ub: float, m: int) -> int:
+    """The most routes a plan of cost ≤ `ub` can have: every route drives at least the shortest way out to a
+    delivery and the shortest way back, so k such routes cost at least k times that (`m` when nothing is
+    known). Bounding the fleet row by it is valid for every plan the master looks for (better than `ub`)."""
+    least = min(rel.t_min(rel.start, d) for d in dels) + min(rel.t_min(d, rel.end) for d in dels)
+    if not (math.isfinite(ub) and least > 1e-9):
+        return m
+    return max(1, min(m, int(math.floor(ub / least + 1e-9))))
 
 
 def _subset(dels: list[int], mask: int) -> list[int]:
@@ -216,18 +230,20 @@ def plan_pool_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60
     # ---- columns by column generation (exact pricing), the LP bound, reduced-cost fixing
     one_charge = charging_reserve_s(prob, heur or [dels], tl)
     reserve = 2.0 * one_charge  # the plan found and the heuristic's may both be charged
-    share_cols = COLUMN_SHARE if n <= SMALL else COLUMN_SHARE_LARGE
+    share_cols = COLUMN_SHARE if n <= PROOF_SIZE else COLUMN_SHARE_LARGE
     t_cols = time.perf_counter() + share_cols * max(0.0, deadline - reserve - time.perf_counter())
     heur_cols: list[tuple[int, list[int]]] = [(sum(1 << pos[d] for d in r), r) for r in heur or [] if r]
     extra_cols = (np.array([mk for mk, _ in heur_cols], dtype=np.int64),
                   np.array([unit.cost(r) for _, r in heur_cols], dtype=float))
-    m_bound = int(fleet_value(inst, "max_trucks") or n)
-    m_primal = min(m_bound, len(ks))
     rel = Relaxation(prob.fleet, v.battery_kwh, v.min_energy_kwh, v.start, v.end, v.max_duration_h,
                      int(max_chargers_per_leg), grid=_grid(n, len(inst.chargers)))
+    m_bound = _routes_at_most(rel, dels, ub, int(fleet_value(inst, "max_trucks") or n))
+    m_primal = min(m_bound, len(ks))
+    info["fleet_row"] = m_bound
     t_gen = time.perf_counter()
     info["heuristic_s"] = t_gen - t0
-    gen = generate(rel, dels, prob.fleet.unload, v.initial_kwh, m_bound, ub, extra_cols, t_cols, int(threads))
+    t_fix = t_cols + FIX_SHARE * max(0.0, deadline - reserve - t_cols)
+    gen = generate(rel, dels, prob.fleet.unload, v.initial_kwh, m_bound, ub, extra_cols, t_cols, int(threads), t_fix)
     info.update(gen.info, columns=len(gen.masks), grid=rel.G, columns_s=time.perf_counter() - t_gen)
     if gen.missing and not why_invalid:  # no route serves them, even relaxed: a proof
         return done("infeasible", prob.unservable_reason(gen.missing))

@@ -8,6 +8,8 @@ exactly. A complete pricing round that finds no column of negative reduced cost 
 every column, so its value is a lower bound; a complete round that does find some still gives the
 Lagrangian bound LP + m · (least reduced cost). Once optimal, one more labelling collects every
 column of reduced cost ≤ ub − LP: no plan better than ub uses any other (reduced-cost fixing).
+Unfinished, the bound is the best of that Lagrangian bound, the same with the walk table's least reduced
+cost (`relaxed.walk_bound`, every round) and the entry bound (`relaxed.entry_bound`).
 """
 from __future__ import annotations
 
@@ -18,11 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .master import LPResult, solve_lp
-from .relaxed import INF, QUICK_CELLS, Relaxation, duals, subset_bound, subset_bounds
+from .relaxed import INF, QUICK_CELLS, Relaxation, duals, entry_bound, subset_bound, subset_bounds, walk_bound
 
 MAX_FOUND = 300  # columns a pricing round brings before it stops (not a proof then)
 BIG = 1e4  # the cost of a column proven to have no route (hours)
-BEAM = 3000  # states per layer of the heuristic pricing rounds (an exact round follows one that finds nothing)
+BEAM = 3000  # states per layer of the heuristic pricing rounds (an exact round follows one that finds fewer
+FEW = 20  # columns than FEW: the LP is close to its optimum, and a complete round proves it or gives a bound)
 
 
 @dataclass
@@ -50,8 +53,10 @@ def _merge(masks: np.ndarray, cost: np.ndarray, m2: np.ndarray, c2: np.ndarray) 
 
 
 def generate(rel: Relaxation, dels: list[int], unload: list[float], b0: float, m: int, ub: float,
-             extra: tuple[np.ndarray, np.ndarray], t_end: float, threads: int = 1) -> Generated:
-    """Column generation (see the module docstring) until `t_end`; `extra`: columns to start with (masks;
+             extra: tuple[np.ndarray, np.ndarray], t_end: float, threads: int = 1,
+             t_fix: float | None = None) -> Generated:
+    """Column generation (see the module docstring) until `t_end`, the reduced-cost fixing once the LP is
+    optimal until `t_fix` (default `t_end`); `extra`: columns to start with (masks;
     their costs are replaced by their relaxed bounds: every cost in the master must be a lower bound)."""
     n = len(dels)
     info: dict = {}
@@ -76,7 +81,8 @@ def generate(rel: Relaxation, dels: list[int], unload: list[float], b0: float, m
     out = Generated(masks, cost, missing=missing if sb.complete else [], info=info)
     if missing or not sb.complete or "unproven" in info:
         return out
-    lag, rounds, converged, exact_next = -INF, 0, False, False
+    lag, lag_from = entry_bound(rel, dels), "each delivery's shortest way in"
+    rounds, converged, exact_next = 0, False, False
     lp = None
     info["initial_s"] = time.perf_counter() - t0
     lp_s = 0.0
@@ -109,13 +115,18 @@ def generate(rel: Relaxation, dels: list[int], unload: list[float], b0: float, m
         if raised:
             continue
         d = duals(rel, dels, unload, lp.pi, lp.mu, -1e-7)
+        walk = lp.value + m * min(0.0, walk_bound(rel, dels, unload, b0, d))
+        if walk > lag:
+            lag, lag_from = walk, "Lagrangian, walk relaxation"
         pr = subset_bounds(rel, dels, unload, b0, t_end, dual=d, max_found=MAX_FOUND, known=known(),
                            beam=None if exact_next else BEAM)
-        exact_next = not pr.complete and not len(pr.masks)  # the beam found nothing, proving nothing: exact next
+        # the beam found (almost) nothing, proving nothing: an exact round next
+        exact_next = not pr.complete and len(pr.masks) < FEW
         if pr.complete:
             rc = pr.cost - np.array([lp.pi[[i for i in range(n) if (int(mk) >> i) & 1]].sum() for mk in pr.masks])
             rho = float((rc - lp.mu).min()) if len(pr.masks) else 0.0
-            lag = max(lag, lp.value + m * min(0.0, rho))
+            if lp.value + m * min(0.0, rho) > lag:
+                lag, lag_from = lp.value + m * min(0.0, rho), "Lagrangian, complete pricing round"
             if not len(pr.masks):
                 converged = True
                 break
@@ -125,12 +136,14 @@ def generate(rel: Relaxation, dels: list[int], unload: list[float], b0: float, m
     if converged:
         out.bound = lp.value
         if math.isfinite(ub):  # every column that a plan of cost ≤ ub may use
-            fin = subset_bounds(rel, dels, unload, b0, t_end, known=known(),
+            fin = subset_bounds(rel, dels, unload, b0, max(t_end, t_fix or t_end), known=known(),
                                 dual=duals(rel, dels, unload, lp.pi, lp.mu, ub - lp.value + 1e-6))
             info["fixed_columns"] = len(fin.masks)
             if fin.complete:
                 out.masks, out.cost = _merge(fin.masks, fin.cost, *extra)
                 out.fixed = True
+        info["bound_from"] = "LP, column generation converged"
     elif math.isfinite(lag):
         out.bound = lag
+        info["bound_from"] = lag_from
     return out

@@ -11,7 +11,9 @@ dropped. Each step is a relaxation, so `subset_bounds` gives, per subset, a lowe
 every route that serves exactly that subset, for every order and charging plan — valid when energies are
 nominal (α = 1) and the vehicle starts full (nothing to charge at the start). The rounding can make a
 route that misses a limit by a hair look feasible and cheap: `subset_bound` re-bounds one subset on a much
-finer grid. With duals (`duals`), the same labelling prices columns for the column generation.
+finer grid. With duals (`duals`), the same labelling prices columns for the column generation;
+`walk_bound` and `entry_bound` bound routes and plans without labelling (for a column generation that
+does not end in time).
 """
 from __future__ import annotations
 
@@ -106,14 +108,20 @@ class Relaxation:
         levels rounded up to the grid and kept ≥ b_min (relaxed), the trip's time added."""
         if not self._ok(u, v):
             return np.full(F.shape, INF)
-        e, G = float(self.E[u, v]), self.G
-        j = np.arange(G + 1)
-        i_min = np.maximum(np.floor(j - 1 + e / self.delta - 1e-9).astype(np.int64) + 1, 0)
-        out = np.full(F.shape, INF)
-        ok = i_min <= G
-        out[:, ok] = F[:, i_min[ok]] + float(self.T[u, v])
+        G = self.G
+        # arriving with at least L_j needs leaving with L_{j+s}: the energy in grid steps, rounded down
+        s = int(math.floor(float(self.E[u, v]) / self.delta - 1.0 - 1e-9)) + 1
+        out = np.empty(F.shape)
+        if s >= 0:  # a shift of the labels by s levels (a slice: no gather)
+            k = max(0, G + 1 - s)
+            np.add(F[:, s:s + k], float(self.T[u, v]), out=out[:, :k])
+            out[:, k:] = INF
+        else:  # no energy (or less): the lowest levels all come from level 0
+            r = min(-s, G + 1)
+            np.add(F[:, :G + 1 - r], float(self.T[u, v]), out=out[:, r:])
+            out[:, :r] = F[:, :1] + float(self.T[u, v])
         if self.jb > 0:
-            out[:, :self.jb] = out[:, [self.jb]] if self.jb <= G else INF
+            out[:, :self.jb] = out[:, self.jb:self.jb + 1] if self.jb <= G else INF
         return out
 
     def charge(self, F: np.ndarray, k: int) -> np.ndarray:
@@ -215,6 +223,36 @@ def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray,
     return Duals(np.asarray(pi, float), float(mu), float(thr), g, dt, ge, rate)
 
 
+def entry_bound(rel: Relaxation, dels: list[int]) -> float:
+    """A lower bound on every plan's driving + charging hours that needs no duals: each delivery is entered
+    once, by at least its shortest way in, and some route then drives the shortest way to the end."""
+    into = sum(min(rel.t_min(u, d) for u in [rel.start, *dels] if u != d) for d in dels)
+    return into + min(rel.t_min(d, rel.end) for d in dels)
+
+
+def walk_bound(rel: Relaxation, dels: list[int], unload: list[float], b0: float, d: Duals) -> float:
+    """A lower bound on every route's reduced cost (cost − Σ π − μ) from the completion bound `d.g` (walks
+    from the first delivery, which relax routes), without labelling: a bound whether or not a pricing round
+    completes. The energy version charges what the walk needs beyond the `b0` − b_min the battery holds."""
+    n = len(dels)
+    best = INF
+    for v, dv in enumerate(dels):
+        t0 = rel.t_min(rel.start, dv)
+        if not math.isfinite(t0):
+            continue
+        b = 0
+        if math.isfinite(d.dt):
+            b = min(d.g.shape[2] - 1, math.ceil((rel.max_dur - t0 - unload[dv]) / d.dt - 1e-9))
+            if b < 0:
+                continue
+        lb = t0 - d.pi[v] + d.g[n - 1, v, b]
+        if d.ge is not None:
+            e0 = rel.e_min(rel.start, dv) - max(0.0, b0 - rel.bmin)
+            lb = max(lb, t0 + e0 / d.rate - d.pi[v] + d.ge[n - 1, v, b])
+        best = min(best, lb)
+    return best - d.mu
+
+
 def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: float, t_end: float,
                   dual: Duals | None = None, max_size: int | None = None, max_found: int | None = None,
                   beam: int | None = None, known: tuple[np.ndarray, np.ndarray] | None = None,
@@ -241,17 +279,30 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
     tend = np.array([rel.t_min(d, rel.end) for d in dels])
     levels = np.linspace(0.0, rel.cap, G + 1)[None, :]
 
+    def buckets(least: np.ndarray, served: np.ndarray) -> np.ndarray:
+        """The completion bound's time index of states of that least cost and service."""
+        if not math.isfinite(dual.dt):
+            return np.zeros(len(least), dtype=np.int64)
+        b = np.clip(np.ceil((rel.max_dur - served - least) / dual.dt - 1e-9), 0, dual.g.shape[2] - 1)
+        return np.where(np.isfinite(b), b, 0).astype(np.int64)
+
+    def survives(F: np.ndarray, sets: np.ndarray, last: int, served: np.ndarray, paid: np.ndarray) -> np.ndarray:
+        """The states whose least label survives the duration and the level-free part of the threshold (the
+        others have no label that `prune` keeps: every label costs at least the least)."""
+        least = F[:, 0]
+        ok = least <= rel.max_dur + 1e-9 - served - tend[last]
+        if dual is not None:
+            q = n - np.bitwise_count(sets).astype(np.int64)
+            ok &= least - paid - mu + dual.g[q, last, buckets(least, served)] <= thr + 1e-9
+        return ok
+
     def prune(F: np.ndarray, sets: np.ndarray, last: int, served: np.ndarray, paid: np.ndarray) -> None:
         """Drop the labels of states (`sets` ending at `last`) past the duration or the threshold."""
         F[F > (rel.max_dur + 1e-9 - served - tend[last])[:, None]] = INF
         if dual is None:
             return
         q = n - np.bitwise_count(sets).astype(np.int64)
-        if math.isfinite(dual.dt):
-            b = np.clip(np.ceil((rel.max_dur - served - F[:, 0]) / dual.dt - 1e-9), 0, dual.g.shape[2] - 1)
-            b = np.where(np.isfinite(b), b, 0).astype(np.int64)
-        else:
-            b = np.zeros(len(sets), dtype=np.int64)
+        b = buckets(F[:, 0], served)
         cb = dual.g[q, last, b][:, None]
         if dual.ge is not None:  # what the battery lacks for the least energy must be charged
             cb = np.maximum(cb, dual.ge[q, last, b][:, None] - np.maximum(0.0, levels - rel.bmin) / dual.rate)
@@ -311,10 +362,11 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
         if time.perf_counter() > t_end or (max_found is not None and found >= max_found):
             complete = False
             break
-        # extend to the next layer, one last delivery j at a time (merged at once: bounded memory)
+        # extend to the next layer, one last delivery j at a time (merged at once: bounded memory); the
+        # labels of one subset are merged before pruning (its limits depend on the subset only)
         nM, nL, nF = [], [], []
         for j in range(n):
-            got_m, got_f = [], []
+            got_m, got_f, got_s, got_p = [], [], [], []
             for i, sel in groups.items():
                 if time.perf_counter() > t_end:
                     break
@@ -324,21 +376,28 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
                     continue
                 F = rel.arc(Fs[sj], dels[i], dels[j], at[i], np.flatnonzero(free))
                 sets = M[sj] | (1 << j)
-                prune(F, sets, j, serv_of[sj] + svc[j], paid[sj] + pi[j])
-                alive = np.isfinite(F[:, 0])
-                if alive.any():
-                    got_m.append(sets[alive])
-                    got_f.append(F[alive])
+                ok = survives(F, sets, j, serv_of[sj] + svc[j], paid[sj] + pi[j])
+                if not ok.any():
+                    continue
+                got_f.append(F[ok])
+                got_m.append(sets[ok])
+                got_s.append(serv_of[sj][ok])
+                got_p.append(paid[sj][ok])
             if time.perf_counter() > t_end:
                 break
             if got_m:
-                gm, gf = np.concatenate(got_m), np.concatenate(got_f)
+                gm = np.concatenate(got_m)
                 o = np.argsort(gm, kind="stable")
-                gm, gf = gm[o], gf[o]
+                gm = gm[o]
                 f = np.flatnonzero(np.r_[True, gm[1:] != gm[:-1]])
-                nM.append(gm[f])
-                nL.append(np.full(len(f), j))
-                nF.append(np.minimum.reduceat(gf, f, axis=0))
+                gf = np.minimum.reduceat(np.concatenate(got_f)[o], f, axis=0)
+                gm = gm[f]
+                prune(gf, gm, j, np.concatenate(got_s)[o][f] + svc[j], np.concatenate(got_p)[o][f] + pi[j])
+                alive = np.isfinite(gf[:, 0])
+                if alive.any():
+                    nM.append(gm[alive])
+                    nL.append(np.full(int(alive.sum()), j))
+                    nF.append(gf[alive])
         if time.perf_counter() > t_end:
             complete = False
             break

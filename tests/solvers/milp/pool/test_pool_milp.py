@@ -118,8 +118,12 @@ def test_never_optimal_when_pricing_stops_early(monkeypatch):
 
     monkeypatch.setattr(pricing, "MAX_FOUND", 0)  # every pricing round stops after one layer: no proof
     inst = _tiny(3, stops=5)
-    plan = solve_instance(inst, "milp", time_limit=3.0, mip_gap=0.5)
-    assert plan.status == "feasible" and plan.bound is None, (plan.status, plan.bound)
+    plan = solve_instance(inst, "milp", time_limit=3.0, mip_gap=1e-4)
+    assert plan.status == "feasible", (plan.status, plan.bound)
+    # the bound then needs no finished column generation, and says so; it stays below the optimum
+    info = dict(plan.info)
+    assert info["bound_from"] in ("each delivery's shortest way in", "Lagrangian, walk relaxation")
+    assert plan.bound is not None and plan.bound <= _brute_force(inst) + 1e-9 and plan.gap > 1e-4
 
 
 def test_infeasible_only_with_a_proof():
