@@ -118,7 +118,8 @@ def test_never_optimal_when_pricing_stops_early(monkeypatch):
 
     monkeypatch.setattr(pricing, "MAX_FOUND", 0)  # every pricing round stops after one layer: no proof
     inst = _tiny(3, stops=5)
-    plan = solve_instance(inst, "milp", time_limit=3.0, mip_gap=1e-4)
+    # 10 s: at 3 s the charging reserve of three routes takes all of the time after the start plan
+    plan = solve_instance(inst, "milp", time_limit=10.0, mip_gap=1e-4)
     assert plan.status == "feasible", (plan.status, plan.bound)
     # the bound then needs no finished column generation, and says so; it stays below the optimum
     info = dict(plan.info)
