@@ -202,11 +202,11 @@ def _file_parts(spec: str) -> list[str]:
     """The existing files a method spec names ('x.py:Class', 'name:PATH', 'PATH.json'); for a learned
     method without a checkpoint path, every shipped checkpoint it may load (so that rows of an
     earlier checkpoint are never taken for the current one's)."""
-    from .learn.policies import LEARNED_METHODS, parse_arg, shipped_checkpoints
+    from .learn.policies import learned_methods, parse_arg, shipped_checkpoints
 
     name, _, arg = spec.partition(":")
     files = [p for p in dict.fromkeys((spec, name, arg)) if p and Path(p).is_file()]
-    if name in LEARNED_METHODS and parse_arg(arg)[0] is None:
+    if name in learned_methods() and parse_arg(arg)[0] is None:
         files += [str(p) for p, _ in shipped_checkpoints(name)]
     return files
 

@@ -20,6 +20,7 @@ from typing import Any
 
 from ..errors import InstanceError
 from ..policies.base import Decision
+from ..policies.registry import POLICIES
 from .charge_menu import command
 
 # torch, numpy and the networks are imported where they are used, so that importing this module
@@ -59,7 +60,16 @@ def instance_key(inst: Any) -> dict | None:
             "trucks": len(inst.trucks), "stops": inst.max_stops}
 
 
-LEARNED_METHODS = ("graphppo", "maskppo", "ppo")
+def learned_methods() -> tuple[str, ...]:
+    """The registered policy names whose factory is in this module: the learned methods, whose name alone
+    may load a shipped checkpoint (read from the registry, so that the names live in one place)."""
+    def here(factory: Any) -> bool:
+        where = factory.partition(":")[0] if isinstance(factory, str) else getattr(factory, "__module__", "")
+        return where == __name__
+
+    return tuple(name for name, factory in POLICIES.items() if here(factory))
+
+
 LEG_STATIONS = 2  # the most stations a planner's leg between two stops uses
 
 

@@ -408,3 +408,14 @@ def test_sb3_trains_whole_rollouts_on_the_threads_asked(tmp_path, monkeypatch):
     assert (run.steps, run.rollout) == (128, 64)  # 100 steps asked: two whole rollouts of 64
     assert seen[-1][0] == 128 and {t for _, t in seen} == {3}
     assert load_checkpoint(tmp_path / "m.pt", method="maskppo")["train"]["steps"] == 128
+
+
+def test_the_learned_methods_are_read_from_the_registry():
+    """The names whose name alone loads a shipped checkpoint come from the policy registry, before and after
+    a factory was imported (the registry then holds the function, not its path)."""
+    from etruck_opt.learn.policies import learned_methods
+    from etruck_opt.policies.registry import policy_factory
+
+    assert set(learned_methods()) == {"graphppo", "maskppo", "ppo"}
+    policy_factory("graphppo")
+    assert set(learned_methods()) == {"graphppo", "maskppo", "ppo"}
