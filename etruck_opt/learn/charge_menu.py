@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..sim.actions import feasible_actions
+from ..sim.actions import precomputed
 from ..solvers.heuristics.tsp import nearest_neighbour, or_opt, two_opt
 
 _MARGIN_KWH = 1e-6  # above the α-level, so that the simulator's strict test α·e < b − b_min holds
@@ -64,10 +64,7 @@ def need_charges(sim: Any, i: int, k_max: int) -> list[tuple[float, float]]:
     b, cap = sim.energy[i], sim.cap[i]
     if not b < cap:
         return []
-    st = sim.__dict__.get("_static")
-    if st is None:
-        feasible_actions(sim, i)
-        st = sim._static
+    st = precomputed(sim)
     table = sim.tables[i][sim.port[i]]
     t0 = table.time_from_empty(b)
     en, alpha, bmin = sim.en, sim.alpha, sim.bmin[i]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..sim.actions import CHARGE, NAV_CHARGER
+from ..sim.actions import CHARGE, NAV_CHARGER, precomputed
 from .base import Decision
 
 ASSUMED_KW = 42.5
@@ -32,7 +32,7 @@ class FleetHeuristic:
     def act(self, decision: Decision) -> int:
         sim, i, acts = decision.sim, decision.truck, decision.actions
         sp = sim.space
-        st = sim._static
+        st = precomputed(sim)
         alpha = sim.alpha if self.conservative else 1.0
         n = sim.node[i]
         avail = sim.energy[i] - (sim.bmin[i] if self.conservative else 0.0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..sim.actions import CHARGE, NAV_CHARGER
+from ..sim.actions import CHARGE, NAV_CHARGER, precomputed
 from ..solvers.heuristics.tsp import nn_2opt
 from .base import Decision
 
@@ -65,6 +65,6 @@ def _can_continue(sim: Any, i: int, v: int, energy: float) -> bool:
     avail = energy - sim.bmin[i]
     need = sim.alpha * sim.en[sim.node[i]][v]
     last = len(sim.remaining[i]) <= 1
-    after = sim.alpha * (sim._static.min_charger_energy[v] if not last or sim.end_node[i] < 0 else
-                         min(sim._static.min_charger_energy[v], sim.en[v][sim.end_node[i]]))
+    near = precomputed(sim).min_charger_energy[v]
+    after = sim.alpha * (near if not last or sim.end_node[i] < 0 else min(near, sim.en[v][sim.end_node[i]]))
     return need + after < avail

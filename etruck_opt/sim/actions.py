@@ -125,7 +125,9 @@ class _Static:
         return out
 
 
-def _static_of(sim: Any) -> _Static:
+def precomputed(sim: Any) -> _Static:
+    """The simulator's per-instance precomputation (nearest-charger energies, detour rankings), built on
+    first use and kept on the simulator."""
     st = sim.__dict__.get("_static")
     if st is None:
         st = sim._static = _Static(sim)
@@ -134,7 +136,7 @@ def _static_of(sim: Any) -> _Static:
 
 def _drives(sim: Any, i: int, b: float, acts: list[int], eb: list[float], et: list[float]) -> None:
     """Append truck i's feasible drives from its node with energy b (deliveries, end, chargers)."""
-    st = _static_of(sim)
+    st = precomputed(sim)
     sp = sim.space
     n = sim.node[i]
     cap = sim.cap[i]

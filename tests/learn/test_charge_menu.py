@@ -13,6 +13,7 @@ from etruck_opt.learn.graph_obs import ACTION_FEATURES, ROUTE_FEATURES, GraphBui
 from etruck_opt.learn.imitation import ActionSetFollower, new_model, plan_scenario, record_episode
 from etruck_opt.learn.policies import GraphPPOPolicy
 from etruck_opt.network import synthetic
+from etruck_opt.sim.actions import precomputed
 from etruck_opt.sim.engine import Simulator
 from etruck_opt.sim.runner import run_episode
 
@@ -93,7 +94,7 @@ def test_each_candidate_charges_the_alpha_level_of_a_route_prefix(mode):
             if k + 1 == len(legs):
                 prefixes.append((k, drive, None))
             else:
-                c = sim.charger_node[sim._static.ranking(v, legs[k + 1])[0]]
+                c = sim.charger_node[precomputed(sim).ranking(v, legs[k + 1])[0]]
                 prefixes.append((k, drive + sim.en[v][c], c))
                 # the nearest station, the fallback when the first needs more than a full battery
                 near = min(sim.charger_node, key=lambda c: sim.en[v][c] if c != v else np.inf)
@@ -233,7 +234,7 @@ def _route_features_by_hand(sim, g):
             drive += sim.en[here][v]
             here = v
             # reached with a station in reach after it (the simulator's screening rule), or the last
-            station = 0.0 if k == len(legs) - 1 else sim._static.min_charger_energy[v]
+            station = 0.0 if k == len(legs) - 1 else precomputed(sim).min_charger_energy[v]
             in_a_row &= alpha * (drive + station) < eb - bmin
             covered += in_a_row
         out.append(((eb - bmin - alpha * drive) / cap, (covered + (kind == 1)) / n_legs))
