@@ -169,9 +169,8 @@ class Relaxation:
 @dataclass
 class Duals:
     """Pricing data: the LP's delivery duals `pi` and fleet dual `mu` (≤ 0), the reduced-cost threshold
-    `thr` of the columns wanted, and `g[q, v, m, b]`: a lower bound on the reduced cost (driving − Σ π) of
-    every way from delivery v to the end through at most q more deliveries within b time buckets that
-    visits none of the deliveries in memory m (a bit mask over `nb[v]`, v's nearest other deliveries)."""
+    `thr` of the columns wanted, and `g[q, v, b]`: a lower bound on the reduced cost (driving − Σ π) of
+    every way from delivery v to the end through at most q more deliveries within b time buckets."""
 
     pi: np.ndarray
     mu: float
@@ -180,43 +179,14 @@ class Duals:
     dt: float  # hours per time bucket (inf: no time dimension)
     ge: np.ndarray | None = None  # the same with every step also costing its least energy at `rate`
     rate: float = INF  # the fastest charging rate: charging what the battery lacks takes at least that long
-    nb: np.ndarray | None = None  # per delivery its ng-neighbours (indices into the deliveries), n × (NG − 1)
-
-    def memory(self, sets: np.ndarray, last: int) -> np.ndarray:
-        """The memory index of states serving `sets` and standing at delivery `last`: which of its
-        ng-neighbours they served (a completion of an elementary route serves none of them)."""
-        m = np.zeros(len(sets), dtype=np.int64)
-        for k, w in enumerate(self.nb[last]):
-            m |= ((sets >> int(w)) & 1) << k
-        return m
 
 
 BUCKETS = 400  # time buckets of the completion bound
-NG = 4  # deliveries in an ng-neighbourhood (the delivery and its nearest others) of the completion bound
 
 
-def _ng_moves(nb: np.ndarray, v: int, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """For the step v → w, per memory at v: whether w may come next (not remembered), and the memory at w
-    (w's neighbours among v and those remembered at v; ng-routes: what leaves the neighbourhood is forgot)."""
-    k = nb.shape[1]
-    bits = (np.arange(1 << k)[:, None] >> np.arange(k)[None, :]) & 1
-    at_v = {int(x): i for i, x in enumerate(nb[v])}
-    allowed = np.ones(1 << k, dtype=bool) if w not in at_v else bits[:, at_v[w]] == 0
-    new = np.zeros(1 << k, dtype=np.int64)
-    for i, x in enumerate(nb[w]):
-        x = int(x)
-        if x == v:
-            new |= 1 << i
-        elif x in at_v:
-            new |= bits[:, at_v[x]] << i
-    return allowed, new
-
-
-def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray, mu: float, thr: float,
-          ng: int = NG) -> Duals:
-    """The completion bound `Duals.g` by dynamic programming over ng-routes (walks that never return to a
-    delivery of the neighbourhood they remember: a relaxation of routes; `ng` = 1 allows every walk) of at
-    most q steps, each step's time (driving + the next delivery's service) rounded down to buckets;
+def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray, mu: float, thr: float) -> Duals:
+    """The completion bound `Duals.g` by dynamic programming over walks (deliveries may repeat: a relaxation)
+    of at most q steps, each step's time (driving + the next delivery's service) rounded down to buckets;
     `Duals.ge` the same with each step also costing its least energy / the fastest rate (what the battery
     holds is subtracted per label when pruning)."""
     n = len(dels)
@@ -229,17 +199,13 @@ def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray,
     rate = rel.rate
     e = np.array([[rel.e_min(a, b) if a != b else INF for b in dels] for a in dels])
     e_end = np.array([rel.e_min(d, rel.end) for d in dels])
-    k = max(0, min(int(ng), n) - 1)
-    nb = np.argsort(t, axis=1, kind="stable")[:, :k] if k else np.zeros((n, 0), dtype=np.int64)
-    moves = {(v, w): _ng_moves(nb, v, w) for v in range(n) for w in range(n) if v != w}
-    M = 1 << k
 
     def table(step: np.ndarray, last: np.ndarray) -> np.ndarray:
-        g = np.full((n + 1, n, M, B + 1), INF)
+        g = np.full((n + 1, n, B + 1), INF)
         for v in range(n):
             if math.isfinite(to_end[v]) and math.isfinite(last[v]):
                 first = int(math.floor(to_end[v] / dt)) if timed else 0
-                g[0, v, :, first:] = last[v]
+                g[0, v, first:] = last[v]
         for q in range(1, n + 1):
             g[q] = g[q - 1]
             for v in range(n):
@@ -249,15 +215,12 @@ def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray,
                     d = int(math.floor((t[v, w] + svc[w]) / dt)) if timed else 0
                     if d > B:
                         continue
-                    allowed, new = moves[v, w]
-                    cand = step[v, w] - pi[w] + g[q - 1, w, new, :B + 1 - d]
-                    cand[~allowed] = INF
-                    np.minimum(g[q, v, :, d:], cand, out=g[q, v, :, d:])
+                    np.minimum(g[q, v, d:], step[v, w] - pi[w] + g[q - 1, w, :B + 1 - d], out=g[q, v, d:])
         return g
 
     g = table(t, to_end)
     ge = table(t + e / rate, to_end + e_end / rate) if math.isfinite(rate) else None
-    return Duals(np.asarray(pi, float), float(mu), float(thr), g, dt, ge, rate, nb)
+    return Duals(np.asarray(pi, float), float(mu), float(thr), g, dt, ge, rate)
 
 
 def entry_bound(rel: Relaxation, dels: list[int]) -> float:
@@ -279,13 +242,13 @@ def walk_bound(rel: Relaxation, dels: list[int], unload: list[float], b0: float,
             continue
         b = 0
         if math.isfinite(d.dt):
-            b = min(d.g.shape[3] - 1, math.ceil((rel.max_dur - t0 - unload[dv]) / d.dt - 1e-9))
+            b = min(d.g.shape[2] - 1, math.ceil((rel.max_dur - t0 - unload[dv]) / d.dt - 1e-9))
             if b < 0:
                 continue
-        lb = t0 - d.pi[v] + d.g[n - 1, v, 0, b]  # memory: v alone
+        lb = t0 - d.pi[v] + d.g[n - 1, v, b]
         if d.ge is not None:
             e0 = rel.e_min(rel.start, dv) - max(0.0, b0 - rel.bmin)
-            lb = max(lb, t0 + e0 / d.rate - d.pi[v] + d.ge[n - 1, v, 0, b])
+            lb = max(lb, t0 + e0 / d.rate - d.pi[v] + d.ge[n - 1, v, b])
         best = min(best, lb)
     return best - d.mu
 
@@ -320,7 +283,7 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
         """The completion bound's time index of states of that least cost and service."""
         if not math.isfinite(dual.dt):
             return np.zeros(len(least), dtype=np.int64)
-        b = np.clip(np.ceil((rel.max_dur - served - least) / dual.dt - 1e-9), 0, dual.g.shape[3] - 1)
+        b = np.clip(np.ceil((rel.max_dur - served - least) / dual.dt - 1e-9), 0, dual.g.shape[2] - 1)
         return np.where(np.isfinite(b), b, 0).astype(np.int64)
 
     def survives(F: np.ndarray, sets: np.ndarray, last: int, served: np.ndarray, paid: np.ndarray) -> np.ndarray:
@@ -330,7 +293,7 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
         ok = least <= rel.max_dur + 1e-9 - served - tend[last]
         if dual is not None:
             q = n - np.bitwise_count(sets).astype(np.int64)
-            ok &= least - paid - mu + dual.g[q, last, dual.memory(sets, last), buckets(least, served)] <= thr + 1e-9
+            ok &= least - paid - mu + dual.g[q, last, buckets(least, served)] <= thr + 1e-9
         return ok
 
     def prune(F: np.ndarray, sets: np.ndarray, last: int, served: np.ndarray, paid: np.ndarray) -> None:
@@ -340,10 +303,9 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
             return
         q = n - np.bitwise_count(sets).astype(np.int64)
         b = buckets(F[:, 0], served)
-        m = dual.memory(sets, last)
-        cb = dual.g[q, last, m, b][:, None]
+        cb = dual.g[q, last, b][:, None]
         if dual.ge is not None:  # what the battery lacks for the least energy must be charged
-            cb = np.maximum(cb, dual.ge[q, last, m, b][:, None] - np.maximum(0.0, levels - rel.bmin) / dual.rate)
+            cb = np.maximum(cb, dual.ge[q, last, b][:, None] - np.maximum(0.0, levels - rel.bmin) / dual.rate)
         F[F - paid[:, None] - mu + cb > thr + 1e-9] = INF
         if dual.ge is not None:  # a label dropped at a low level may survive at its own: least cost ≥ each level
             F[:] = np.minimum.accumulate(F[:, ::-1], axis=1)[:, ::-1]

@@ -12,7 +12,7 @@ import pytest
 
 from etruck_opt.solvers.heuristics import Problem
 from etruck_opt.solvers.milp.pool import driver
-from etruck_opt.solvers.milp.pool.relaxed import INF, NG, Relaxation, duals, entry_bound, subset_bounds, walk_bound
+from etruck_opt.solvers.milp.pool.relaxed import INF, Relaxation, duals, entry_bound, subset_bounds, walk_bound
 from tests.solvers.milp.pool.test_pool_milp import _brute_force, _partitions, _tiny
 
 
@@ -55,28 +55,6 @@ def test_the_walk_bound_is_below_every_routes_reduced_cost(seed):
     zero = walk_bound(rel, dels, unload, v.initial_kwh, duals(rel, dels, unload, np.zeros(len(dels)), 0.0, 0.0))
     out_and_back = min(rel.t_min(rel.start, d) + rel.t_min(d, rel.end) for d in dels)
     assert out_and_back - 1e-9 <= zero <= every.cost.min() + 1e-9
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_pricing_with_the_ng_completion_bound_loses_no_column(seed):
-    """With a battery that never binds (no energy pruning), pricing pruned by the ng-route completion bound
-    returns exactly the columns of reduced cost ≤ the threshold that the exhaustive labelling has."""
-    inst = _tiny(seed, stops=7, battery=5000.0)
-    prob, v, rel = _relaxation(inst)
-    dels = list(prob.pool)
-    unload = prob.fleet.unload
-    every = subset_bounds(rel, dels, unload, v.initial_kwh, time.perf_counter() + 60)
-    bits = ((every.masks[:, None] >> np.arange(len(dels))[None, :]) & 1).astype(float)
-    rng = np.random.default_rng(seed)
-    for _ in range(3):
-        pi, mu = rng.uniform(0.5, 3.0, len(dels)), -rng.uniform(0.0, 0.5)
-        rc = every.cost - bits @ pi - mu
-        thr = float(np.quantile(rc, 0.2))
-        d = duals(rel, dels, unload, pi, mu, thr)
-        assert d.nb.shape[1] == NG - 1
-        got = subset_bounds(rel, dels, unload, v.initial_kwh, time.perf_counter() + 60, dual=d)
-        assert got.complete
-        assert set(got.masks.tolist()) == set(every.masks[rc <= thr + 1e-9].tolist())
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
@@ -125,49 +103,3 @@ def test_a_trip_step_relaxes_the_energy_by_at_most_one_level():
                 near = levels - e >= arrive - rel.delta - 1e-9
                 want = F[:, near].min(axis=1) + t if near.any() else np.full(3, math.inf)
                 assert np.all(out[:, j] >= want - 1e-12)
-
-
-def _completions(rel, dels, pi, v, avoid):
-    """Brute force: the least reduced cost (least driving − Σ π, then the way to the end) of every
-    elementary way from delivery index v through deliveries not in `avoid` (indices) to the end."""
-    n = len(dels)
-    t = [[rel.t_min(dels[a], dels[b]) for b in range(n)] for a in range(n)]
-    best = rel.t_min(dels[v], rel.end)
-    others = [w for w in range(n) if w != v and w not in avoid]
-    for r in range(1, len(others) + 1):
-        for path in itertools.permutations(others, r):
-            cost, here = 0.0, v
-            for w in path:
-                cost += t[here][w] - pi[w]
-                here = w
-            best = min(best, cost + rel.t_min(dels[here], rel.end))
-    return best
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_the_ng_completion_bound_against_brute_force(seed):
-    """The completion table with ng-neighbourhoods is below every elementary completion that avoids the
-    remembered deliveries, and equals the best of them when the neighbourhoods hold every delivery (ng-routes
-    are then elementary); a state's memory says which of its neighbours it served."""
-    inst = _tiny(seed, stops=6)
-    prob, v, rel = _relaxation(inst)
-    rel.max_dur = INF  # every walk within the time: the buckets play no part here
-    dels = list(prob.pool)
-    unload = prob.fleet.unload
-    n = len(dels)
-    rng = np.random.default_rng(seed)
-    pi = rng.uniform(0.5, 3.0, n)
-    for ng, exact in ((NG, False), (n, True)):
-        d = duals(rel, dels, unload, pi, 0.0, 0.0, ng=ng)
-        for u in range(n):
-            for m in range(1 << d.nb.shape[1]):
-                avoid = {int(w) for k, w in enumerate(d.nb[u]) if (m >> k) & 1}
-                brute = _completions(rel, dels, pi, u, avoid)
-                assert d.g[n - 1, u, m, 0] <= brute + 1e-9
-                if exact:
-                    assert d.g[n - 1, u, m, 0] == pytest.approx(brute, abs=1e-9)
-    sets = rng.integers(0, 1 << n, size=50)
-    for last in range(n):
-        mem = d.memory(sets, last)
-        for k, w in enumerate(d.nb[last]):
-            assert np.array_equal((mem >> k) & 1, (sets >> int(w)) & 1)

@@ -15,7 +15,7 @@ from etruck_opt.solvers.heuristics import Problem, assign_routes
 from tests.helpers import build, charger, follow_plan, instance_dict, line_network, pool_of, truck
 
 
-def _tiny(seed: int, stops: int = 6, alpha: float = 1.0, max_trucks: int | None = 3, battery: float = 200.0):
+def _tiny(seed: int, stops: int = 6, alpha: float = 1.0, max_trucks: int | None = 3):
     """A pool of `stops` deliveries on random points around a central depot, two CCCV chargers; trips
     take 0.5 h and 30 kWh per unit of distance, the battery (200 kWh) does not cover every route."""
     rng = np.random.default_rng(seed)
@@ -25,7 +25,7 @@ def _tiny(seed: int, stops: int = 6, alpha: float = 1.0, max_trucks: int | None 
     net = {"nodes": names, "travel_time_h": [[0.5 * x for x in row] for row in dist],
            "energy_kwh": [[30.0 * x for x in row] for row in dist], "coordinates": [list(p) for p in pts]}
     d = instance_dict(network=net, chargers=[charger("c0", 3), charger("c1", 3)],
-                      trucks=[truck("T0", "d", names[3:], battery=battery, min_energy=10.0, end="d")],
+                      trucks=[truck("T0", "d", names[3:], battery=200.0, min_energy=10.0, end="d")],
                       uncertainty={"enabled": False})
     d["decision"]["alpha"] = alpha
     return pool_of(build(d), max_duration_h=12.0, max_trucks=max_trucks)
