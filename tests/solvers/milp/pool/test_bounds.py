@@ -32,6 +32,13 @@ def test_the_entry_bound_is_below_the_optimum(seed):
     brute = _brute_force(inst) - service
     bound = entry_bound(rel, list(prob.pool))
     assert 0.0 < bound <= brute + 1e-9
+    # one delivery: exactly the way out and back; two: below both orders of their one route
+    unit = prob.exact_units[prob.pool_units[0]]
+    for a in prob.pool:
+        assert entry_bound(rel, [a]) == pytest.approx(rel.t_min(rel.start, a) + rel.t_min(a, rel.end))
+        for b in prob.pool:
+            if a < b:
+                assert entry_bound(rel, [a, b]) <= min(unit.cost([a, b]), unit.cost([b, a])) + 1e-9
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -77,6 +84,8 @@ def test_no_plan_within_the_upper_bound_needs_more_routes_than_the_cap(seed):
     ub = optimum * 1.3  # a heuristic's plan somewhat worse than the optimum
     cap = driver._routes_at_most(rel, dels, ub, len(dels))
     assert all(k <= cap for c, k in plans if c <= ub + 1e-9)
+    singles = sum(best[frozenset([d])] for d in dels)  # one route a delivery: that many routes, within its cost
+    assert driver._routes_at_most(rel, dels, singles, len(dels)) == len(dels)
     assert driver._routes_at_most(rel, dels, INF, 7) == 7  # nothing known: the fleet row as it was
 
 
