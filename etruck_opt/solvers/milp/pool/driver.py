@@ -105,7 +105,7 @@ def _routes_at_most(rel: Relaxation, dels: list[int], ub: float, m: int) -> int:
     """The most routes a plan of cost ≤ `ub` can have: every route drives at least the shortest way out to a
     delivery and the shortest way back, so k such routes cost at least k times that (`m` when nothing is
     known). Bounding the fleet row by it is valid for every plan the master looks for (better than `ub`)."""
-    least = min(rel.t_min(rel.start, d) for d in dels) + min(rel.t_min(d, rel.end) for d in dels)
+    least = float(rel.times([rel.start], dels).min() + rel.times(dels, [rel.end]).min())
     if not (math.isfinite(ub) and least > 1e-9):
         return m
     return max(1, min(m, int(math.floor(ub / least + 1e-9))))

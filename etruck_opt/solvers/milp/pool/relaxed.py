@@ -29,6 +29,7 @@ GRID = 800  # battery levels of the relaxation (rounding ≤ capacity / GRID per
 MAX_STATES = 2_000_000  # (subset, last) states kept in all: beyond this no bound is claimed
 MAX_CELLS = 120_000_000  # label entries of one layer with its charger labels (memory): beyond, no bound
 INF = math.inf
+LEAST_CELLS = 4_000_000  # entries of one block of `Relaxation._least` (memory)
 
 
 @dataclass
@@ -80,27 +81,49 @@ class Relaxation:
                 r = max(r, float((self.delta / dt[ok]).max()))
         return r if r > 0 else INF
 
-    def _least(self, W: np.ndarray, u: int, v: int | None) -> float:
-        """The least sum of `W` (time or energy) from u to v, direct or through one or two chargers (K
-        permitting), each minimised on its own (0 to an open end)."""
-        if v is None or u == v:
-            return 0.0
-        cn = self.cn
-        best = float(W[u, v]) if self._ok(u, v) else INF
-        if self.K >= 1:
-            best = min([best] + [float(W[u, c] + W[c, v]) for c in cn if c not in (u, v)])
-        if self.K >= 2:
-            best = min([best] + [float(W[u, a] + W[a, b] + W[b, v]) for a in cn for b in cn
-                                 if a != b and a not in (u, v) and b not in (u, v)])
+    def _least(self, W: np.ndarray, us: list[int], vs: list[int | None]) -> np.ndarray:
+        """The least sum of `W` (time or energy) from each of `us` to each of `vs`, direct or through one or
+        two chargers (K permitting), each minimised on its own (0 to an open end or to itself), for all pairs
+        at once; every leg an arc whose time and energy are both known. A way through a charger at u or v
+        would pass it twice, which never beats the shorter way (W ≥ 0)."""
+        u = np.asarray(us, dtype=np.int64)
+        shut = np.array([v is None for v in vs])
+        v = np.array([0 if x is None else x for x in vs], dtype=np.int64)
+        Wf = np.where(np.isfinite(self.T) & np.isfinite(self.E), W, INF)  # a leg is an arc with both known
+        np.fill_diagonal(Wf, INF)
+        best = Wf[np.ix_(u, v)]
+        cn = np.asarray(self.cn, dtype=np.int64)
+        if self.K >= 1 and len(cn):
+            out = Wf[np.ix_(cn, v)]
+            between = Wf[np.ix_(cn, cn)].copy()
+            np.fill_diagonal(between, INF)
+            step = max(1, LEAST_CELLS // max(1, len(cn) * len(v)))  # rows at a time: bounded memory
+            for r in range(0, len(u), step):
+                into = Wf[np.ix_(u[r:r + step], cn)]
+                rows = best[r:r + step]
+                np.minimum(rows, (into[:, :, None] + out[None, :, :]).min(axis=1), out=rows)
+                if self.K >= 2 and len(cn) > 1:
+                    two = (into[:, :, None] + between[None, :, :]).min(axis=1)  # u → a → b, per b
+                    np.minimum(rows, (two[:, :, None] + out[None, :, :]).min(axis=1), out=rows)
+        best[u[:, None] == v[None, :]] = 0.0
+        best[:, shut] = 0.0
         return best
 
     def e_min(self, u: int, v: int | None) -> float:
         """The least energy from u to v (see `_least`)."""
-        return self._least(self.E, u, v)
+        return float(self._least(self.E, [u], [v])[0, 0])
 
     def t_min(self, u: int, v: int | None) -> float:
         """The least driving time from u to v (see `_least`)."""
-        return self._least(self.T, u, v)
+        return float(self._least(self.T, [u], [v])[0, 0])
+
+    def times(self, us: list[int], vs: list[int | None]) -> np.ndarray:
+        """`t_min` for every pair of `us` × `vs`."""
+        return self._least(self.T, us, vs)
+
+    def energies(self, us: list[int], vs: list[int | None]) -> np.ndarray:
+        """`e_min` for every pair of `us` × `vs`."""
+        return self._least(self.E, us, vs)
 
     # ------------------------------------------------------------------ label steps
     def hop(self, F: np.ndarray, u: int, v: int) -> np.ndarray:
@@ -193,12 +216,13 @@ def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray,
     timed = math.isfinite(rel.max_dur)
     B = BUCKETS if timed else 0
     dt = rel.max_dur / BUCKETS if timed else INF
-    t = np.array([[rel.t_min(a, b) if a != b else INF for b in dels] for a in dels])
+    same = np.equal.outer(dels, dels)
+    t = np.where(same, INF, rel.times(dels, dels))
     svc = np.array([unload[d] for d in dels])
-    to_end = np.array([rel.t_min(d, rel.end) for d in dels])
+    to_end = rel.times(dels, [rel.end])[:, 0]
     rate = rel.rate
-    e = np.array([[rel.e_min(a, b) if a != b else INF for b in dels] for a in dels])
-    e_end = np.array([rel.e_min(d, rel.end) for d in dels])
+    e = np.where(same, INF, rel.energies(dels, dels))
+    e_end = rel.energies(dels, [rel.end])[:, 0]
 
     def table(step: np.ndarray, last: np.ndarray) -> np.ndarray:
         g = np.full((n + 1, n, B + 1), INF)
@@ -226,8 +250,9 @@ def duals(rel: Relaxation, dels: list[int], unload: list[float], pi: np.ndarray,
 def entry_bound(rel: Relaxation, dels: list[int]) -> float:
     """A lower bound on every plan's driving + charging hours that needs no duals: each delivery is entered
     once, by at least its shortest way in, and some route then drives the shortest way to the end."""
-    into = sum(min(rel.t_min(u, d) for u in [rel.start, *dels] if u != d) for d in dels)
-    return into + min(rel.t_min(d, rel.end) for d in dels)
+    us = [rel.start, *dels]
+    into = np.where(np.equal.outer(us, dels), INF, rel.times(us, dels)).min(axis=0)
+    return float(into.sum() + rel.times(dels, [rel.end]).min())
 
 
 def walk_bound(rel: Relaxation, dels: list[int], unload: list[float], b0: float, d: Duals) -> float:
@@ -236,8 +261,10 @@ def walk_bound(rel: Relaxation, dels: list[int], unload: list[float], b0: float,
     completes. The energy version charges what the walk needs beyond the `b0` − b_min the battery holds."""
     n = len(dels)
     best = INF
+    t0s = rel.times([rel.start], dels)[0]
+    e0s = rel.energies([rel.start], dels)[0]
     for v, dv in enumerate(dels):
-        t0 = rel.t_min(rel.start, dv)
+        t0 = float(t0s[v])
         if not math.isfinite(t0):
             continue
         b = 0
@@ -247,7 +274,7 @@ def walk_bound(rel: Relaxation, dels: list[int], unload: list[float], b0: float,
                 continue
         lb = t0 - d.pi[v] + d.g[n - 1, v, b]
         if d.ge is not None:
-            e0 = rel.e_min(rel.start, dv) - max(0.0, b0 - rel.bmin)
+            e0 = float(e0s[v]) - max(0.0, b0 - rel.bmin)
             lb = max(lb, t0 + e0 / d.rate - d.pi[v] + d.ge[n - 1, v, b])
         best = min(best, lb)
     return best - d.mu
@@ -276,7 +303,7 @@ def subset_bounds(rel: Relaxation, dels: list[int], unload: list[float], b0: flo
     j0 = min(G, int(math.ceil(min(b0, rel.cap) / rel.delta - 1e-9)))
     F0[0, :j0 + 1] = 0.0
     svc = np.array([unload[d] for d in dels])
-    tend = np.array([rel.t_min(d, rel.end) for d in dels])
+    tend = rel.times(dels, [rel.end])[:, 0]
     levels = np.linspace(0.0, rel.cap, G + 1)[None, :]
 
     def buckets(least: np.ndarray, served: np.ndarray) -> np.ndarray:

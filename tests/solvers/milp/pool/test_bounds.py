@@ -112,3 +112,44 @@ def test_a_trip_step_relaxes_the_energy_by_at_most_one_level():
                 near = levels - e >= arrive - rel.delta - 1e-9
                 want = F[:, near].min(axis=1) + t if near.any() else np.full(3, math.inf)
                 assert np.all(out[:, j] >= want - 1e-12)
+
+
+def _least_by_paths(rel, W, u, v):
+    """The definition: the least W over the direct arc and every way through one or two distinct chargers
+    other than u and v, each leg an arc whose time and energy are both known (0 to an open end or to
+    itself)."""
+    if v is None or u == v:
+        return 0.0
+    W = np.where(np.isfinite(rel.T) & np.isfinite(rel.E), W, INF)  # every leg a known arc
+    best = float(W[u, v])
+    cn = [c for c in rel.cn if c not in (u, v)]
+    if rel.K >= 1:
+        best = min([best] + [float(W[u, c] + W[c, v]) for c in cn])
+    if rel.K >= 2:
+        best = min([best] + [float(W[u, a] + W[a, b] + W[b, v]) for a in cn for b in cn if a != b])
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_least_times_and_energies_for_all_pairs_at_once(seed):
+    """`Relaxation.times` / `energies` equal the path-by-path definition on every pair of a tiny pool's
+    network (an open end gives 0), and the scalar `t_min` / `e_min` agree with them."""
+    inst = _tiny(seed, stops=5)
+    _, _, rel = _relaxation(inst)
+    nodes = list(range(len(rel.T)))
+    # arcs missing at random (time, energy or both), so that some pairs need one or two chargers
+    rng = np.random.default_rng(seed)
+    rel.T, rel.E = rel.T.copy(), rel.E.copy()
+    gone = rng.random(rel.T.shape) < 0.5
+    rel.T[gone & (rng.random(rel.T.shape) < 0.8)] = np.nan
+    rel.E[gone & (rng.random(rel.T.shape) < 0.8)] = INF
+    for c in rel.cn:  # the chargers stay linked to each other
+        for c2 in rel.cn:
+            rel.T[c, c2], rel.E[c, c2] = inst.network.time_h[c, c2], 1.0
+    for W, many, one in ((rel.T, rel.times, rel.t_min), (rel.E, rel.energies, rel.e_min)):
+        got = many(nodes, [*nodes, None])
+        for i, u in enumerate(nodes):
+            for j, v in enumerate([*nodes, None]):
+                want = _least_by_paths(rel, W, u, v)
+                assert got[i, j] == pytest.approx(want, abs=1e-12), (u, v)
+                assert one(u, v) == pytest.approx(want, abs=1e-12)
