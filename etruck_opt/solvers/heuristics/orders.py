@@ -17,14 +17,21 @@ from .problem import Problem
 from .route_cost import INF
 from .search import Search
 
+# the exact charging's time, fitted from above on generated E-VRP-NL pools (10–320 deliveries) and
+# the California fleets (1T3S–100T3S, 1T20S): see docs/benchmarks.md
+RESERVE_S = 0.3
+RESERVE_PER_ROUTE_S = 0.1
+RESERVE_PER_STOP_CHARGER_S = 0.003
+
 
 @dataclass
 class OrderSearch:
     """The outcome of `ortools_orders`: the problem, per unit its deliveries in order (network node
     indices; None when nothing was found), a status with its reason ("feasible"; "infeasible" when
     some delivery cannot be served or the routes found fail; "time_limit" when OR-Tools found no
-    solution in its time and the construction none either), the stages' facts (`info`) and the
-    start time (`time.perf_counter()`)."""
+    solution in its time and the construction none either), the stages' facts (`info`), the
+    start time (`time.perf_counter()`) and, where the order layer is a search that can go on from
+    where it stopped (`hgs_orders`: its `HGS`, with `resume`), that search."""
 
     prob: Problem
     routes: list[list[int]] | None
@@ -32,6 +39,7 @@ class OrderSearch:
     reason: str = ""
     info: dict[str, Any] = field(default_factory=dict)
     t0: float = 0.0
+    search: Any = None
 
     @property
     def ok(self) -> bool:
@@ -40,12 +48,14 @@ class OrderSearch:
 
 
 def charging_reserve_s(prob: Problem, routes: list[list[int]], tl: float) -> float:
-    """Seconds of the time limit `tl` kept for the exact charging by the sequential MILP (model
-    building dominates: it grows per route and per stop)."""
+    """Seconds of the time limit `tl` kept for the exact charging by the sequential MILP: an upper
+    estimate of its time for these routes (a setup per route, the models grow with stops × charger
+    options), at most half the limit. The MILP is anytime per truck (each keeps its label-DP
+    charging until the MILP finds better), so a reserve cut short loses only part of its gain."""
     n = sum(1 for u, r in zip(prob.units, routes) if r or not u.pool)
     stops = sum(len(r) + 1 for r in routes)
-    s = min(10, len(prob.inst.chargers))
-    return min(0.5 * tl, 0.4 + 0.35 * max(1, n) + 0.01 * stops * s)
+    return min(0.5 * tl, RESERVE_S + RESERVE_PER_ROUTE_S * max(1, n)
+               + RESERVE_PER_STOP_CHARGER_S * stops * len(prob.inst.chargers))
 
 
 def ortools_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: str | None = None,

@@ -101,6 +101,35 @@ def test_the_deadline_only_cuts_the_trajectory():
     assert counted.cost <= timed.cost + 1e-9
 
 
+def test_a_resumed_search_goes_on_where_it_stopped():
+    """solve for k offspring then resume to 2k follows the trajectory of one 2k run (the same bests
+    in the same order, the same plan): the population and counters carry over, nothing restarts."""
+    prob = Problem(_pool(10, 25, 30.0))
+    start = construct_routes(prob)[0]
+    params = HGSParams(initial=10)
+    one = HGS(prob, dataclasses.replace(params, max_iterations=60), seed=3).solve(Deadline(120.0), start)
+    split_run = HGS(Problem(_pool(10, 25, 30.0)), dataclasses.replace(params, max_iterations=30), seed=3)
+    first = split_run.solve(Deadline(120.0), start)
+    assert first.iterations == 30
+    second = split_run.resume(Deadline(120.0), max_iterations=60)
+    assert second.iterations == 60
+    assert [c for _, c in second.trace] == [c for _, c in one.trace]
+    assert second.cost == one.cost and second.routes == one.routes
+    assert second.cost <= first.cost
+
+
+def test_resume_takes_routes_found_elsewhere_and_needs_a_solve_first():
+    prob = Problem(_pool(10, 12, 30.0))
+    start = construct_routes(prob)[0]
+    search = HGS(prob, HGSParams(initial=4, max_iterations=2), seed=1)
+    with pytest.raises(RuntimeError):
+        search.resume(Deadline(5.0))
+    search.solve(Deadline(30.0), start)
+    better = HGS(Problem(_pool(10, 12, 30.0)), HGSParams(max_iterations=300), seed=7).solve(Deadline(60.0), start)
+    got = search.resume(Deadline(30.0), better.routes, max_iterations=2)
+    assert got.cost <= better.cost + 1e-9  # the offered routes are educated and kept
+
+
 def test_split_is_the_best_cut_of_the_tour():
     prob = Problem(_pool(6, 7, 12.0))
     ev = RouteEval(prob.units[prob.pool_units[0]])

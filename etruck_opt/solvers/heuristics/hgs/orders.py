@@ -32,13 +32,14 @@ def hgs_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: str | 
     if bad:
         return OrderSearch(prob, None, "infeasible", prob.unservable_reason(bad), {}, t0)
     reserve = charging_reserve_s(prob, routes or [[0]] * 3, tl)
-    res = HGS(prob, params or HGSParams(), int(seed)).solve(Deadline(0.0, end=t0 + tl - reserve), routes)
+    search = HGS(prob, params or HGSParams(), int(seed))
+    res = search.solve(Deadline(0.0, end=t0 + tl - reserve), routes)
     info: dict[str, Any] = {"construct_h": c0, "search_h": res.cost, "hgs_iterations": res.iterations,
                             "hgs_restarts": res.restarts, "dp_evaluations": res.dp_runs}
     if res.routes is None:  # nothing found in the time: that proves nothing about the instance
         return OrderSearch(prob, None, "time_limit", "the construction and the search found no routes "
-                           "serving every delivery in the time limit", info, t0)
+                           "serving every delivery in the time limit", info, t0, search)
     why = prob.truck_failure(res.routes)
     if why:  # the exact charging (MILP) plans that truck or says why not, one truck at a time
         info["dp_infeasible"] = why
-    return OrderSearch(prob, res.routes, "feasible", "", info, t0)
+    return OrderSearch(prob, res.routes, "feasible", "", info, t0, search)

@@ -70,6 +70,7 @@ class HGS:
         self.ev = RouteEval(prob.units[self.pool_units[0]]) if self.pool_units else None
         self._spent = [0, 0]  # work (DP runs) spent on crossover / ruin-and-recreate offspring
         self._made = [0, 0]
+        self._deadline: Deadline | None = None  # of the search under way (solve, then resume)
 
     def _crossover_probability(self) -> float:
         """The chance that the next offspring comes from crossover: `crossover_share` of the work,
@@ -95,103 +96,139 @@ class HGS:
     def solve(self, deadline: Deadline, start: list[list[int]] | None = None) -> HGSResult:
         """Search until the deadline (or `max_iterations`); `start`: per unit routes to seed the
         population with (a construction), whose cost the result never exceeds."""
-        t0 = time.perf_counter()
+        self._t0 = time.perf_counter()
+        self._deadline = deadline
         prob, p = self.prob, self.params
         self._spent, self._made = [0, 0], [0, 0]
+        self._it = self._restarts = self._stall = 0
         trucks = _truck_routes(prob, deadline, self.seed)
-        given = INF if start is None else prob.total(start)
+        self._given = given = INF if start is None else prob.total(start)
         if start is not None:  # a truck keeps the start's order where that is cheaper
             for k, u in enumerate(prob.units):
                 if not u.pool and u.cost(start[k]) < u.cost(trucks[k]):
                     trucks[k] = list(start[k])
-        truck_cost = sum(u.cost(r) for u, r in zip(prob.units, trucks) if not u.pool)
+        self._trucks = trucks
+        self._truck_cost = truck_cost = sum(u.cost(r) for u, r in zip(prob.units, trucks) if not u.pool)
+        self._best: Individual | None = None
+        self._trace: list[tuple[float, float]] = []
         if not self.pool_units or not prob.pool:
+            self._ls = None
             res = HGSResult(trucks, truck_cost, given)
-            res.trace.append((time.perf_counter() - t0, truck_cost))
+            res.trace.append((time.perf_counter() - self._t0, truck_cost))
             return res
         ev = self.ev
         assert ev is not None
         depot = prob.units[self.pool_units[0]].veh.start
         neigh = nearest(prob.tau, prob.pool, p.granular)
-        out_of_time = deadline.passed
-        ls = LocalSearch(ev, neigh, prob.tau, depot, len(self.pool_units), self.rng, out_of_time, p.swap_star,
-                         p.filter_ratio)
-        pop = Population(p, self.rng)
-        mutate = RuinRecreate(ev, neigh, len(self.pool_units), self.rng)
-        best: Individual | None = None
-        trace: list[tuple[float, float]] = []
-
-        def offer(routes: list[list[int]], known: set | None = None) -> Individual | None:
-            nonlocal best
-            routes = ls.run(routes, known)
-            ind = Individual(tuple(tuple(r) for r in routes), ev.total(routes))
-            if ind.cost == INF or ind.n_customers != len(prob.pool):
-                return None
-            pop.add(ind)
-            if best is None or ind.cost < best.cost - 1e-9:
-                best = ind
-                trace.append((time.perf_counter() - t0, ind.cost + truck_cost))
-            return ind
-
+        self._ls = LocalSearch(ev, neigh, prob.tau, depot, len(self.pool_units), self.rng, self._out_of_time,
+                               p.swap_star, p.filter_ratio)
+        self._pop = Population(p, self.rng)
+        self._mutate = RuinRecreate(ev, neigh, len(self.pool_units), self.rng)
         start_work = 0
         if start is not None:
             pool_routes = [list(start[k]) for k in self.pool_units if start[k]]
             sc = ev.total(pool_routes)
             if sc < INF:
-                best = Individual(tuple(tuple(r) for r in pool_routes), sc)
-                trace.append((time.perf_counter() - t0, sc + truck_cost))
+                self._best = Individual(tuple(tuple(r) for r in pool_routes), sc)
+                self._trace.append((time.perf_counter() - self._t0, sc + truck_cost))
                 before_runs = ev.dp_runs
-                offer(pool_routes)
+                self._offer(pool_routes)
                 start_work = ev.dp_runs - before_runs
-        budget = self.init_work(start_work)
-        maker = TourMaker(prob, self.rng, p.random_share)
+        self._budget = self.init_work(start_work)
+        self._maker = TourMaker(prob, self.rng, p.random_share)
+        self._populate()
+        return self._search(p.max_iterations)
 
-        def populate() -> None:
-            made = tries = 0
-            began = ev.dp_runs
-            while made < p.initial and tries < 4 * p.initial and not out_of_time():
-                # at scale an individual from a giant tour costs much education: stop when the next
-                # would not fit the initial work (the main loop then grows the population)
-                spent = ev.dp_runs - began
-                if spent >= budget or (tries and spent / tries > budget - spent):
-                    break
-                tries += 1
-                routes = split(maker.tour(), ev, len(self.pool_units), out_of_time)
-                if routes is not None and offer(routes) is not None:
-                    made += 1
+    def resume(self, deadline: Deadline, start: list[list[int]] | None = None,
+               max_iterations: int | None = None) -> HGSResult:
+        """Go on with the population of the last `solve` (or `resume`) until the new deadline, or
+        until `max_iterations` offspring in all; `start`: per unit routes offered to it first (found
+        elsewhere meanwhile). Without `start`, a run cut and resumed follows the trajectory of one
+        run: nothing of the search is lost between the calls."""
+        if self._deadline is None:
+            raise RuntimeError("resume needs a search begun by solve")
+        self._deadline = deadline
+        if self._ls is None:  # no pooled deliveries: nothing to search
+            return HGSResult(self._trucks, self._truck_cost, self._given, trace=list(self._trace))
+        if start is not None:
+            pool_routes = [list(start[k]) for k in self.pool_units if start[k]]
+            if self.ev is not None and self.ev.total(pool_routes) < INF:
+                self._offer(pool_routes)
+        return self._search(max_iterations)
 
-        populate()
-        it = restarts = stall = 0
-        while not deadline.passed() and (p.max_iterations is None or it < p.max_iterations):
+    # ------------------------------------------------------------------ the search's steps
+    def _out_of_time(self) -> bool:
+        return self._deadline is None or self._deadline.passed()
+
+    def _offer(self, routes: list[list[int]], known: set | None = None) -> Individual | None:
+        """Educate routes and add them to the population; a new best is kept and traced."""
+        ev = self.ev
+        assert ev is not None and self._ls is not None
+        routes = self._ls.run(routes, known)
+        ind = Individual(tuple(tuple(r) for r in routes), ev.total(routes))
+        if ind.cost == INF or ind.n_customers != len(self.prob.pool):
+            return None
+        self._pop.add(ind)
+        if self._best is None or ind.cost < self._best.cost - 1e-9:
+            self._best = ind
+            self._trace.append((time.perf_counter() - self._t0, ind.cost + self._truck_cost))
+        return ind
+
+    def _populate(self) -> None:
+        """Individuals from giant tours, split and educated, within the initial work."""
+        ev, p, budget = self.ev, self.params, self._budget
+        assert ev is not None
+        made = tries = 0
+        began = ev.dp_runs
+        while made < p.initial and tries < 4 * p.initial and not self._out_of_time():
+            # at scale an individual from a giant tour costs much education: stop when the next
+            # would not fit the initial work (the main loop then grows the population)
+            spent = ev.dp_runs - began
+            if spent >= budget or (tries and spent / tries > budget - spent):
+                break
+            tries += 1
+            routes = split(self._maker.tour(), ev, len(self.pool_units), self._out_of_time)
+            if routes is not None and self._offer(routes) is not None:
+                made += 1
+
+    def _search(self, max_iterations: int | None) -> HGSResult:
+        """Offspring until the deadline or `max_iterations` offspring in all, restarts on a stall."""
+        ev, p, pop = self.ev, self.params, self._pop
+        assert ev is not None
+        while not self._out_of_time() and (max_iterations is None or self._it < max_iterations):
             if not len(pop):
-                populate()
+                self._populate()
                 if not len(pop):
                     break
-            it += 1
+            self._it += 1
+            best = self._best
             before = best.cost if best is not None else INF
             began = ev.dp_runs
             if len(pop) >= 2 and self.rng.random() < self._crossover_probability():
                 a, b = pop.tournament(), pop.tournament()
                 child = ordered_crossover(a.giant_tour, b.giant_tour, self.rng)
-                routes = split(child, ev, len(self.pool_units), out_of_time)
+                routes = split(child, ev, len(self.pool_units), self._out_of_time)
                 if routes is not None:
-                    offer(routes)
+                    self._offer(routes)
                 self._spent[0] += ev.dp_runs - began
                 self._made[0] += 1
             else:
                 a = pop.tournament()
-                routes = mutate.apply(a.routes)
+                routes = self._mutate.apply(a.routes)
                 if routes is not None:
-                    offer(routes, set(a.routes))
+                    self._offer(routes, set(a.routes))
                 self._spent[1] += ev.dp_runs - began
                 self._made[1] += 1
-            stall = 0 if best is not None and best.cost < before - 1e-9 else stall + 1
-            if stall >= p.restart_after:
-                restarts += 1
-                stall = 0
+            best = self._best
+            self._stall = 0 if best is not None and best.cost < before - 1e-9 else self._stall + 1
+            if self._stall >= p.restart_after:
+                self._restarts += 1
+                self._stall = 0
                 pop.clear()
-                populate()
-        if best is None:
-            return HGSResult(None, INF, given, it, restarts, ev.calls, ev.dp_runs, trace)
-        routes = self._assemble(trucks, best)
-        return HGSResult(routes, best.cost + truck_cost, given, it, restarts, ev.calls, ev.dp_runs, trace)
+                self._populate()
+        trace = list(self._trace)
+        if self._best is None:
+            return HGSResult(None, INF, self._given, self._it, self._restarts, ev.calls, ev.dp_runs, trace)
+        routes = self._assemble(self._trucks, self._best)
+        return HGSResult(routes, self._best.cost + self._truck_cost, self._given, self._it, self._restarts,
+                         ev.calls, ev.dp_runs, trace)

@@ -11,8 +11,8 @@
    columns — a lower bound (`_integer_bound`) —, then with lazy costing: the columns of each optimum
    get their real cost (best order by the label DP, `orders`) until one uses only costed columns
    (`_lazy_plan`).
-4. Nothing proven in time: the time left goes to the hybrid genetic search (`heuristics.hgs.HGS`)
-   seeded with the best routes so far.
+4. Nothing proven in time: the time left goes to the hybrid genetic search (`heuristics.hgs.HGS`):
+   the start's own search goes on with its population (`HGS.resume`), offered the best routes so far.
 5. The best routes by the label DP charged exactly (`charging.charge_routes`: the sequential MILP, else
    the DP's plan), the heuristic's too when they differ; the better plan is kept, so the plan is never
    worse than the heuristic's.
@@ -294,10 +294,14 @@ def plan_pool_milp(inst: Any, *, mode: str | None = None, time_limit: float = 60
     if heur is not None:
         cands.append(heur)
     if cands and not (valid and gen.fixed) and deadline - reserve - time.perf_counter() > 0.5:
-        # nothing proven: the time left goes to the heuristic's search, from the best routes so far
-        start_routes = cands[0]
-        more = HGS(prob, HGSParams(), int(seed)).solve(Deadline(0.0, end=deadline - reserve),
-                                                       [list(r) for r in start_routes]).routes
+        # nothing proven: the time left goes to the heuristic's search (on from where it stopped,
+        # when it is the hgs), offered the best routes so far
+        start_routes = [list(r) for r in cands[0]]
+        go_on = Deadline(0.0, end=deadline - reserve)
+        if isinstance(found.search, HGS):
+            more = found.search.resume(go_on, start_routes if cands[0] is not heur else None).routes
+        else:
+            more = HGS(prob, HGSParams(), int(seed)).solve(go_on, start_routes).routes
         if more is not None and _dp_total(prob, more) < _dp_total(prob, start_routes) - 1e-9:
             cands.insert(0, more)
             info["search_more_h"] = _dp_total(prob, more)
