@@ -19,8 +19,10 @@ from .search import Search
 
 # the exact charging's time, fitted from above on generated E-VRP-NL pools (10–320 deliveries) and
 # the California fleets (1T3S–100T3S, 1T20S), at least the slowest charging of a handful of routes
-# measured (2.85 s, a public 20-customer pool): see docs/benchmarks.md
+# measured (2.85 s, a public 20-customer pool) where the limit is long enough for that to be a
+# small share of it: see docs/benchmarks.md
 RESERVE_MIN_S = 3.0
+RESERVE_MIN_SHARE = 0.1
 RESERVE_S = 0.3
 RESERVE_PER_ROUTE_S = 0.1
 RESERVE_PER_STOP_CHARGER_S = 0.003
@@ -52,13 +54,14 @@ class OrderSearch:
 def charging_reserve_s(prob: Problem, routes: list[list[int]], tl: float) -> float:
     """Seconds of the time limit `tl` kept for the exact charging by the sequential MILP: an upper
     estimate of its time for these routes (a setup per route, the models grow with stops × charger
-    options; never below `RESERVE_MIN_S`, which costs a small instance's converged search nothing),
-    at most half the limit. The MILP is anytime per truck (each keeps its label-DP
-    charging until the MILP finds better), so a reserve cut short loses only part of its gain."""
+    options; never below `RESERVE_MIN_S` or `RESERVE_MIN_SHARE` of the limit, whichever is less:
+    that costs a small instance's converged search nothing), at most half the limit. The MILP is
+    anytime per truck (each keeps its label-DP charging until the MILP finds better), so a reserve
+    cut short loses only part of its gain."""
     n = sum(1 for u, r in zip(prob.units, routes) if r or not u.pool)
     stops = sum(len(r) + 1 for r in routes)
     fit = RESERVE_S + RESERVE_PER_ROUTE_S * max(1, n) + RESERVE_PER_STOP_CHARGER_S * stops * len(prob.inst.chargers)
-    return min(0.5 * tl, max(RESERVE_MIN_S, fit))
+    return min(0.5 * tl, max(min(RESERVE_MIN_S, RESERVE_MIN_SHARE * tl), fit))
 
 
 def ortools_orders(inst: Instance, *, time_limit: float, seed: int = 0, mode: str | None = None,
