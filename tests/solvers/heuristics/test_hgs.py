@@ -103,7 +103,8 @@ def test_the_deadline_only_cuts_the_trajectory():
 
 def test_a_resumed_search_goes_on_where_it_stopped():
     """solve for k offspring then resume to 2k follows the trajectory of one 2k run (the same bests
-    in the same order, the same plan): the population and counters carry over, nothing restarts."""
+    in the same order, the same plan, the same work): the population and counters carry over,
+    nothing restarts."""
     prob = Problem(_pool(10, 25, 30.0))
     start = construct_routes(prob)[0]
     params = HGSParams(initial=10)
@@ -115,6 +116,8 @@ def test_a_resumed_search_goes_on_where_it_stopped():
     assert second.iterations == 60
     assert [c for _, c in second.trace] == [c for _, c in one.trace]
     assert second.cost == one.cost and second.routes == one.routes
+    # the same work, route-cost call for call: the same offspring were made and educated
+    assert (second.evaluations, second.dp_runs, second.restarts) == (one.evaluations, one.dp_runs, one.restarts)
     assert second.cost <= first.cost
 
 
