@@ -18,7 +18,7 @@ an offered one), and the same with the charge-to-need candidates on the menu (`n
 menu of GraphPPO checkpoints trained with them); per-method decision counts are printed.
 
     python benchmarks/policy_quality.py [--settings 10T3S,1T20S] [--scenarios 10] [--seed 50000000]
-        [--policies SPEC,...] [--milp-time-limit 60] [--diagnose] [--network DIR]
+        [--policies SPEC,...] [--milp-time-limit 60] [--diagnose] [--network DIR] [--rows FILE.csv]
 """
 from __future__ import annotations
 
@@ -184,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--network", default=str(CALIFORNIA))
     ap.add_argument("--diagnose", action="store_true")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--rows", help="CSV of every evaluation row (one per method and scenario), per setting: ROWS with "
+                                   "the setting's name before the suffix")
     args = ap.parse_args(argv)
     if not Path(args.network).exists():
         print(f"network {args.network} not found", file=sys.stderr)
@@ -205,6 +207,12 @@ def main(argv: list[str] | None = None) -> int:
             extra = [spec, f"{spec},need_charges=4"]
         df = evaluate([name], [milp, *extra, *learned], scenarios=args.scenarios, seed=args.seed,
                       network=args.network, workers=args.workers, progress=False)
+        if args.rows:
+            rows_path = Path(args.rows)
+            from etruck_opt.util import atomic_write_text
+
+            atomic_write_text(rows_path.with_name(f"{rows_path.stem}-{name}{rows_path.suffix or '.csv'}"),
+                              df.to_csv(index=False))
         base = df[df.method == milp].set_index("scenario")["total_time_h"]
         target, succ_target = time_target(name), SUCCESS_TARGET.get(name, DEFAULT_SUCCESS)
         print(f"\n{name} ({setting.mode}), {args.scenarios} scenarios; targets: ratio ≤ {target:.2f} × milp, "

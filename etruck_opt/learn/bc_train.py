@@ -29,14 +29,24 @@ import torch
 from ..errors import InstanceError
 from ..plan import Plan
 from ..scenarios import ScenarioSource, Setting
+from ..sim.engine import Simulator
 from ..sim.metrics import card_summary
 from .checkpoint import save_checkpoint
 from .config import PPOConfig
-from .dagger import label_on_policy
+from .dagger import label_on_policy, replan_expert
 from .graph_net import NetConfig
 from .graph_obs import GRAPH_LAYOUT
 from .graphppo import TRAIN_SEED_BASE, VALID_SEED_BASE, GraphPPOTrainer, evaluate_model
-from .imitation import BCConfig, Demonstrations, behaviour_clone, collect_demonstrations, new_model, plan_scenario
+from .imitation import (
+    ActionSetExpert,
+    BCConfig,
+    Demonstrations,
+    behaviour_clone,
+    collect_demonstrations,
+    new_model,
+    plan_scenario,
+    record_episode,
+)
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,9 @@ class BCRecipe:
     dagger_beta: float = 0.5        # probability of executing the expert's action, halved each round
     dagger_epochs: int = 5          # cloning epochs on the grown data set per round
     expert_time_limit_s: float = 10.0  # milp-replan's limit per re-solve
+    # "milp": the MILP's plans followed, DAgger labelled by milp-replan; "dp-replan": that closed-loop
+    # re-planner drives the demonstrations and labels DAgger's states (no plans)
+    expert: str = "milp"
     bc: BCConfig = field(default_factory=BCConfig)
     net: NetConfig = field(default_factory=NetConfig)
 
@@ -71,6 +84,15 @@ class BCResult:
     decisions: int
     samples: int
     wall_s: float
+
+
+EXPERTS = ("milp", "dp-replan")
+
+
+def dagger_expert(recipe: BCRecipe) -> str:
+    """The re-planner that labels the recipe's DAgger states: milp-replan for the MILP's plans, else
+    the recipe's own closed-loop expert."""
+    return "milp-replan" if recipe.expert == "milp" else recipe.expert
 
 
 def _better(m: dict, best: dict | None) -> bool:
@@ -124,6 +146,11 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
     def make(s: int):
         return source.make(s)
 
+    if demos is None and recipe.expert != "milp":
+        demos = Demonstrations()
+        for s in range(TRAIN_SEED_BASE, TRAIN_SEED_BASE + recipe.train_scenarios):
+            expert = ActionSetExpert(replan_expert(recipe.expert, s), recipe.net.need_charges)
+            record_episode(Simulator(make(s)), expert, s, out=demos, net=recipe.net)
     if demos is None:
         seeds = [TRAIN_SEED_BASE + k for k in range(recipe.train_scenarios)]
         planner = {"time_limit": recipe.planner_time_limit_s}
@@ -164,7 +191,7 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
         lo = TRAIN_SEED_BASE + recipe.train_scenarios + r * recipe.dagger_scenarios
         beta = recipe.dagger_beta * 0.5 ** r
         got = label_on_policy(driver, make, range(lo, lo + recipe.dagger_scenarios), beta,
-                              recipe.expert_time_limit_s, seed=recipe.seed + r)
+                              recipe.expert_time_limit_s, seed=recipe.seed + r, expert=dagger_expert(recipe))
         train.extend(got)
         demos.stats.decisions += got.stats.decisions
         for _ in range(recipe.dagger_epochs):

@@ -22,7 +22,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..sim.actions import precomputed
-from ..solvers.heuristics.tsp import nearest_neighbour, or_opt, two_opt
+from ..solvers.heuristics.tsp import short_tour
 
 _MARGIN_KWH = 1e-6  # above the α-level, so that the simulator's strict test α·e < b − b_min holds
 _SAME_H = 1e-3  # candidates closer than this are one
@@ -34,10 +34,8 @@ def reference_tour(sim: Any, i: int) -> list[int]:
     tours = sim.__dict__.setdefault("_reference_tours", {})
     tour = tours.get(i)
     if tour is None:
-        m, start = sim.tau, sim.start_node[i]
         end = sim.end_node[i] if sim.end_node[i] >= 0 else None
-        tour = two_opt(m, start, nearest_neighbour(m, start, sim.stops[i]), end)
-        tour = tours[i] = two_opt(m, start, or_opt(m, start, tour, end), end)
+        tour = tours[i] = short_tour(sim.tau, sim.start_node[i], sim.stops[i], end)
     return tour
 
 

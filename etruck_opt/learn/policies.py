@@ -143,9 +143,9 @@ class GraphPPOPolicy:
     A checkpoint with the charge-to-need menu has one safety net: a truck lost between stations
     (`_cycling`: more stations since its last delivery than a planner's leg uses, or two and only
     drives to stations offered; the network, off its training states, can cycle until the time
-    limit or until no action is left) takes its decisions from `milp-replan`, its MILP re-solved
-    from the realised state, until its next delivery. Each such decision counts as a plan
-    deviation of the episode.
+    limit or until no action is left) takes its decisions from a re-planner until its next
+    delivery (`_escape`: `dp-replan` for a flexible truck, `milp-replan` otherwise). Each such
+    decision counts as a plan deviation of the episode.
 
     One guard for every checkpoint: a charge after which the truck could not drive anywhere (it
     must leave a charger once charged, so the truck would fail there) is never chosen while another
@@ -173,6 +173,7 @@ class GraphPPOPolicy:
         self.gen = torch.Generator().manual_seed(seed)
         self.deviations = 0  # decisions handed to the re-planner (the safety net above)
         self._replan: Any = None
+        self._dp: Any = None
         self._episode_seed = 0
 
     def reset(self, sim: Any, seed: int) -> None:
@@ -180,6 +181,7 @@ class GraphPPOPolicy:
         self.gen = self._torch.Generator().manual_seed((self.seed * 1_000_003 + int(seed)) & (2**63 - 1))
         self.deviations = 0
         self._replan = None
+        self._dp = None
         self._episode_seed = int(seed)
 
     def _cycling(self, sim: Any, i: int) -> bool:
@@ -191,12 +193,25 @@ class GraphPPOPolicy:
         return n > LEG_STATIONS or (n >= LEG_STATIONS and all(a < sim.space.n_chargers for a in sim.feasible))
 
     def _escape(self, decision: Decision) -> Any:
-        from ..policies.milp_replan import MilpReplan
-
-        if self._replan is None:
-            self._replan = MilpReplan(time_limit=10.0, seed=self._episode_seed)
-            self._replan.reset(decision.sim, self._episode_seed)
+        """A lost truck's decision: by `dp-replan` for a flexible truck (its first step, unless the DP
+        finds no plan), else by `milp-replan`, whose port-aware re-solve is quick with a few listed
+        stops but slow with many free ones (10 s a decision, often without a solution, at 20)."""
         self.deviations += 1
+        sim, i = decision.sim, decision.truck
+        if sim.flexible[i]:
+            if self._dp is None:
+                from ..policies.dp_replan import DPReplan
+
+                self._dp = DPReplan()
+                self._dp.reset(sim, self._episode_seed)
+            a = self._dp.plan_step(sim, i, decision.actions)
+            if a is not None:
+                return a
+        if self._replan is None:
+            from ..policies.milp_replan import MilpReplan
+
+            self._replan = MilpReplan(time_limit=10.0, seed=self._episode_seed)
+            self._replan.reset(sim, self._episode_seed)
         return self._replan.act(decision)
 
     def _bind(self, sim: Any) -> None:

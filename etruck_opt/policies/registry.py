@@ -19,6 +19,7 @@ POLICIES: dict[str, str | Callable[..., Any]] = {
     "nn2opt-tour": "etruck_opt.policies.tour:tour_policy",
     "milp": "etruck_opt.policies.planned:milp_policy",
     "milp-replan": "etruck_opt.policies.milp_replan:replan_policy",
+    "dp-replan": "etruck_opt.policies.dp_replan:dp_replan_policy",
     "plan": "etruck_opt.policies.planned:plan_policy",
     "nn2opt": "etruck_opt.policies.planned:nn2opt_policy",
     "nn2opt+": "etruck_opt.policies.planned:nn2opt_plus_policy",

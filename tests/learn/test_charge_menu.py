@@ -303,3 +303,26 @@ def test_a_truck_lost_between_stations_hands_the_decision_to_the_replanner():
     assert seen_at_escape, "an untrained network gets lost somewhere in these episodes"
     assert all(n > 2 or (n == 2 and only_stations) for n, only_stations in seen_at_escape)
     assert deviations == len(seen_at_escape)  # every hand-over is reported
+
+
+def test_a_lost_flexible_truck_is_re_planned_by_the_label_dp_not_the_milp():
+    model = new_model(1, NetConfig(need_charges=4))
+    pol = GraphPPOPolicy(model, greedy=True)
+    escapes, by_dp = 0, 0
+    escape = pol._escape
+
+    def watched(decision):
+        nonlocal escapes, by_dp
+        escapes += 1
+        a = escape(decision)
+        by_dp += pol._replan is None
+        return a
+
+    pol._escape = watched
+    deviations = 0
+    for seed in range(3):
+        m = run_episode(Simulator(_inst(seed, trucks=2, stops=10, mode="flexible")), pol, seed)
+        deviations += m.plan_deviations
+    assert escapes > 0, "an untrained network gets lost somewhere in these episodes"
+    assert by_dp == escapes  # the DP found a plan each time: the MILP re-planner was never built
+    assert deviations == escapes

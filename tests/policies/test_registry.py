@@ -30,8 +30,8 @@ def test_builtin_names():
         assert isinstance(p, Policy)
 
 
-BUILTINS = {"heuristic", "heuristic+", "random", "nn2opt-tour", "milp", "milp-replan", "plan", "nn2opt", "nn2opt+",
-            "ortools", "construct", "hgs", "graphppo", "maskppo", "ppo"}
+BUILTINS = {"heuristic", "heuristic+", "random", "nn2opt-tour", "milp", "milp-replan", "dp-replan", "plan", "nn2opt",
+            "nn2opt+", "ortools", "construct", "hgs", "graphppo", "maskppo", "ppo"}
 
 
 def test_policy_names_list_every_builtin_without_importing_them():

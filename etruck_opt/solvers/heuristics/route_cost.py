@@ -45,7 +45,7 @@ class RouteCost:
 
     def __init__(self, inst: Instance, cap: float, bmin: float, grid: int | None = None, K: int = 2,
                  respect_mask: bool = True, max_singles: int = 6, fleet: FleetData | None = None,
-                 alternatives: int = 0):
+                 alternatives: int = 0, pairs: bool = False):
         self.inst = inst
         self.alpha = a = float(inst.decision.alpha)
         self.cap, self.bmin, self.K = float(cap), float(bmin), int(K)
@@ -70,6 +70,7 @@ class RouteCost:
         self.require = respect_mask and inst.decision.require_reachable_charger
         self.max_singles = max_singles
         self.alternatives = alternatives  # dominated single-charger detours kept too (for contended ports)
+        self.pairs = pairs  # two-charger legs on every leg, not only where no single charger serves
         self._opts: dict[tuple[int, int], list[Option]] = {}
         self._cache: dict[tuple, float] = {}
         self._prefix: dict[tuple, tuple] = {}
@@ -101,7 +102,7 @@ class RouteCost:
                 c = int(cn[k])
                 out.append(Option((k,), (float(e1[k]), float(e2[k])), (float(T[u, c]), float(T[c, v])),
                                   en=(float(self.En[u, c]), float(self.En[c, v]))))
-            if self.K >= 2 and (self.S <= 6 or not out):
+            if self.K >= 2 and (self.S <= 6 or not out or self.pairs):
                 first = np.flatnonzero(ok & (e1 <= R) & np.isfinite(T[u, cn]))
                 last = np.flatnonzero(ok & (e2 <= R) & np.isfinite(T[cn, v]))
                 pairs = []
