@@ -3,7 +3,8 @@
     etruck train --method graphppo --setting 10T3S [--network DIR] --steps N --seed K -o models/NAME.pt
                  [--resume] [--settings 1T3S,10T3S,...]
     etruck train --imitate --setting 10T3S --network DIR --need-charges 4 --steps N -o models/NAME.pt
-                 [--expert-scenarios 200] [--dagger-rounds R] [--plan-workers 2] [--plan-cache DIR]
+                 [--expert-scenarios 200] [--expert milp|dp-replan] [--dagger-rounds R] [--plan-workers 2]
+                 [--plan-cache DIR]
 
 `--imitate` first learns from the port-aware MILP (`learn/bc_train.py`: plans, behaviour cloning,
 optional DAgger), then fine-tunes with PPO for `--steps`.
@@ -65,7 +66,10 @@ def register(sub) -> None:
     im.add_argument("--expert-scenarios", type=positive_int, default=200, help="training scenarios the MILP plans")
     im.add_argument("--planner-time-limit", type=positive_float, default=30.0, help="MILP seconds per scenario")
     im.add_argument("--bc-epochs", type=positive_int, default=50, help="behaviour-cloning epochs")
-    im.add_argument("--dagger-rounds", type=nonneg_int, default=0, help="DAgger rounds labelled by milp-replan")
+    im.add_argument("--expert", choices=["milp", "dp-replan"], default="milp",
+                    help="milp: the MILP's plans followed (DAgger labels by milp-replan); dp-replan: the label-DP "
+                         "re-planner drives the demonstrations and labels DAgger's states (no planning)")
+    im.add_argument("--dagger-rounds", type=nonneg_int, default=0, help="DAgger rounds labelled by the re-planner")
     im.add_argument("--plan-workers", type=positive_int, default=1, help="processes planning the scenarios")
     im.add_argument("--plan-cache", help="folder keeping the expert's plans between runs")
     c = PPOConfig
@@ -145,6 +149,7 @@ def _imitate(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | N
     ScenarioSource(args.network, _settings(args))  # the network and setting are checked before any planning
     recipe = BCRecipe(setting=args.setting, network=args.network, train_scenarios=args.expert_scenarios,
                       planner_time_limit_s=args.planner_time_limit, seed=args.seed, dagger_rounds=args.dagger_rounds,
+                      expert=args.expert,
                       bc=BCConfig(epochs=args.bc_epochs, minibatch=64, seed=args.seed),
                       net=NetConfig(hidden=args.hidden, layers=args.layers, need_charges=args.need_charges,
                                     station_features=args.station_features, tour_features=args.tour_features,

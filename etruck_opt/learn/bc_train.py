@@ -3,15 +3,16 @@
 Recipe (`BCRecipe`): plan `train_scenarios` training scenarios (seeds TRAIN_SEED_BASE + k, disjoint
 from validation and the card's test seeds) with the port-aware MILP, record the expert inside the
 action set (`ActionSetFollower`), plus `noisy_passes` more passes over the same plans with charge
-noise; fit the GraphPPO network by cross-entropy; after every epoch run the greedy network on the
+noise; or, with `expert` "dp-replan", let that closed-loop re-planner drive the scenarios (no
+plans). Fit the GraphPPO network by cross-entropy; after every epoch run the greedy network on the
 validation seeds (VALID_SEED_BASE + k) and keep the epoch with the highest success, then the
 shortest total time. Then `dagger_rounds` DAgger rounds (`dagger`): the best network so far drives
-fresh training seeds, `milp-replan` labels the states it reaches, the labels join the data and
-`dagger_epochs` more epochs run (validated and kept the same way). The checkpoint is a `graphppo`
-one (the same network and observation), so `graphppo:PATH` runs it; it holds no PPO optimiser
-state, so `etruck train --resume` refuses it. `finetune_ppo` continues such weights with PPO (a
-regular GraphPPO trainer checkpoint); `imitate_then_finetune` (`etruck train --imitate`) is the
-whole recipe of a shipped checkpoint.
+fresh training seeds, a re-planner (`dagger_expert`) labels the states it reaches, the labels join
+the data and `dagger_epochs` more epochs run (validated and kept the same way). The checkpoint is a
+`graphppo` one (the same network and observation), so `graphppo:PATH` runs it; it holds no PPO
+optimiser state, so `etruck train --resume` refuses it. `finetune_ppo` continues such weights with
+PPO (a regular GraphPPO trainer checkpoint); `imitate_then_finetune` (`etruck train --imitate`) is
+the whole recipe of a shipped checkpoint.
 """
 from __future__ import annotations
 
@@ -270,14 +271,16 @@ def training_text(recipe: BCRecipe, warmup_steps: int) -> str:
     """The card's one-line account of how the weights were made."""
     menu = (f"the menu with {recipe.net.need_charges} charge-to-need candidates (etruck_opt.learn.charge_menu)"
             if recipe.net.need_charges > 0 else "the action set")
-    text = f"behaviour cloning of the port-aware MILP followed inside {menu} (etruck_opt.learn.imitation, bc_train)"
+    expert = ("the port-aware MILP followed" if recipe.expert == "milp"
+              else f"the closed-loop {recipe.expert} re-planner (etruck_opt.policies) mapped")
+    text = f"behaviour cloning of {expert} inside {menu} (etruck_opt.learn.imitation, bc_train)"
     if recipe.net.station_features:
         text += ", with the station features (a station's detour and expected wait, etruck_opt.learn.graph_obs)"
     if recipe.net.tour_features:
         text += ", with the tour feature (a delivery's regret against a reference tour, etruck_opt.learn.graph_obs)"
     if recipe.dagger_rounds:
         text += (f", then {recipe.dagger_rounds} DAgger rounds of {recipe.dagger_scenarios} scenarios labelled by "
-                 "milp-replan (etruck_opt.learn.dagger)")
+                 f"{dagger_expert(recipe)} (etruck_opt.learn.dagger)")
     if warmup_steps:
         text += (", then PPO fine-tuning on the paper's reward (critic warm-up with the actor frozen for the first "
                  f"{warmup_steps} steps)")
@@ -292,7 +295,7 @@ def imitate_then_finetune(recipe: BCRecipe, out: str | os.PathLike, finetune_ste
     from .held_out import evaluate_held_out
 
     t0 = time.perf_counter()
-    plans = plan_training_seeds(recipe, workers, plan_cache)
+    plans = plan_training_seeds(recipe, workers, plan_cache) if recipe.expert == "milp" else {}
     collect_s = time.perf_counter() - t0
     result, source = train_bc(recipe, log=log, plans=plans)
     tr = finetune_ppo(result.state, source, out, warmup_steps if finetune_steps > 0 else 0, finetune_steps,

@@ -108,3 +108,32 @@ def test_the_plan_cache_is_read_only_for_the_same_planner(tmp_path):
     plan_training_seeds(BCRecipe(setting="2T3S", network="synthetic", train_scenarios=1,
                                  planner_time_limit_s=6.0), cache=cache)
     assert len(list(cache.iterdir())) == 2  # another time limit: planned again, not read
+
+
+def test_the_dp_replan_expert_drives_the_demonstrations_without_any_plan(monkeypatch):
+    from etruck_opt.learn import bc_train, imitation
+    from etruck_opt.learn.bc_train import BCRecipe, train_bc, training_text
+    from etruck_opt.learn.imitation import BCConfig
+
+    def no_plans(*a, **k):
+        raise AssertionError("the dp-replan recipe plans nothing")
+
+    monkeypatch.setattr(imitation, "plan_scenario", no_plans)
+    monkeypatch.setattr(bc_train, "plan_scenario", no_plans)
+    recipe = BCRecipe(setting="1T20S", network="synthetic", train_scenarios=3, val_scenarios=2, expert="dp-replan",
+                      dagger_rounds=1, dagger_scenarios=2, dagger_epochs=1, bc=BCConfig(epochs=1, minibatch=32),
+                      net=NetConfig(need_charges=4))
+    result, _ = train_bc(recipe)
+    assert [r["stage"] for r in result.rows] == ["bc", "dagger1"]
+    assert 0 < result.rows[0]["samples"] < result.rows[1]["samples"]
+    assert "dp-replan" in training_text(recipe, 0) and "MILP" not in training_text(recipe, 0)
+
+
+def test_dp_replan_labels_its_own_episode_when_it_drives():
+    from etruck_opt.policies.dp_replan import DPReplan
+
+    model = new_model(0, NetConfig(need_charges=4))
+    make = lambda s: generate_instance(NET, 1, 10, "flexible", s, network_path="synthetic:0")  # noqa: E731
+    got = label_on_policy(model, make, [2], beta=1.0, expert="dp-replan")
+    ref, _ = record_episode(Simulator(make(2)), ActionSetExpert(DPReplan(), 4), 2)
+    assert got.episodes == 1 and len(got) == len(ref) > 0 and got.slots == ref.slots
