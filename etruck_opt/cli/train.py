@@ -70,6 +70,7 @@ def register(sub) -> None:
                     help="milp: the MILP's plans followed (DAgger labels by milp-replan); dp-replan: the label-DP "
                          "re-planner drives the demonstrations and labels DAgger's states (no planning)")
     im.add_argument("--dagger-rounds", type=nonneg_int, default=0, help="DAgger rounds labelled by the re-planner")
+    im.add_argument("--dagger-scenarios", type=positive_int, default=40, help="scenarios the network drives a round")
     im.add_argument("--plan-workers", type=positive_int, default=1, help="processes planning the scenarios")
     im.add_argument("--plan-cache", help="folder keeping the expert's plans between runs")
     c = PPOConfig
@@ -149,7 +150,7 @@ def _imitate(args: argparse.Namespace, out: Path) -> tuple[HeldOutEvaluation | N
     ScenarioSource(args.network, _settings(args))  # the network and setting are checked before any planning
     recipe = BCRecipe(setting=args.setting, network=args.network, train_scenarios=args.expert_scenarios,
                       planner_time_limit_s=args.planner_time_limit, seed=args.seed, dagger_rounds=args.dagger_rounds,
-                      expert=args.expert,
+                      expert=args.expert, dagger_scenarios=args.dagger_scenarios,
                       bc=BCConfig(epochs=args.bc_epochs, minibatch=64, seed=args.seed),
                       net=NetConfig(hidden=args.hidden, layers=args.layers, need_charges=args.need_charges,
                                     station_features=args.station_features, tour_features=args.tour_features,

@@ -221,8 +221,7 @@ def save_bc_checkpoint(path: str | os.PathLike, recipe: BCRecipe, result: BCResu
         "steps": result.decisions, "episodes": None, "updates": None, "seed": recipe.seed,
         "wall_time_s": round(result.wall_s + extra_wall_s, 1), "best_validation_step": None,
         "layout": GRAPH_LAYOUT["version"], "net": recipe.net.to_dict(),
-        "training": "behaviour cloning of the port-aware MILP followed inside the action set "
-                    "(etruck_opt.learn.imitation, etruck_opt.learn.bc_train)",
+        "training": training_text(recipe, 0),
         "recipe": {**_recipe_dict(recipe), "samples": result.samples, "best_epoch": result.best_epoch},
         "torch": torch.__version__,
     }
