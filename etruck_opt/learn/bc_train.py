@@ -147,6 +147,8 @@ def train_bc(recipe: BCRecipe, demos: Demonstrations | None = None,
     def make(s: int):
         return source.make(s)
 
+    if recipe.expert not in EXPERTS:
+        raise ValueError(f"unknown expert {recipe.expert!r} (one of {', '.join(EXPERTS)})")
     if demos is None and recipe.expert != "milp":
         demos = Demonstrations()
         for s in range(TRAIN_SEED_BASE, TRAIN_SEED_BASE + recipe.train_scenarios):

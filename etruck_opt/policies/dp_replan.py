@@ -7,14 +7,16 @@ keeps its listed order; a flexible one takes the cheapest by the DP of a few (`o
 tour from where it is to its end (`tsp.short_tour`, by travel time), its reverse, and the order it
 last planned (a fresh tour alone ignores the stations and can undo a good plan step by step). Every
 leg may use two stations (`RouteCost(pairs=True)`): a truck re-planned far from its deliveries can
-need two charges before the next one. At a station where the truck may
-charge, charging there first (to one of `HERE_LEVELS` levels, or to the level its last plan meant to
-reach there) is weighed against leaving. With noise off the plan in force at each decision is never
-worse than the rest of the last one (a continuation is always among the candidates, and the DP's
-α-energies are the most a trip uses), so the route driven is at most as long as the first plan. The first
-step is taken. It knows nothing of the ports other trucks hold (the simulator queues it, first
-come, first served). Where the DP finds no plan, or its first drive breaks the simulator's α
-rule, `plan_step` gives None and `act` falls back to the paper's heuristic, counted as a deviation.
+need two charges before the next one. At a station where the truck may charge, charging there
+first (to one of `HERE_LEVELS` levels, or to the level its last plan meant to reach there) is
+weighed against leaving. The first step is taken.
+
+With noise off the plan in force at each decision is never worse than the rest of the last one (a
+continuation is always among the candidates, and the DP's α-energies are the most a trip uses), so
+the route driven is at most as long as the first plan. It knows nothing of the ports other trucks
+hold (the simulator queues it, first come, first served). Where the DP finds no plan, or its first
+drive breaks the simulator's α rule, `plan_step` gives None and `act` falls back to the paper's
+heuristic, counted as a deviation.
 """
 from __future__ import annotations
 
