@@ -211,12 +211,25 @@ def _file_parts(spec: str) -> list[str]:
     return files
 
 
-def method_part(label: str, spec: str) -> Part:
+def file_hashes(spec: str) -> dict[str, str]:
+    """The content hash of every file a method spec names (`_file_parts`), by path."""
+    return {path: "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest() for path in _file_parts(spec)}
+
+
+def check_unchanged(spec: str, hashes: dict[str, str]) -> None:
+    """Refuse a method whose files changed since the evaluation started: its policy is loaded per
+    scenario, so its rows would not record what produced them."""
+    now = file_hashes(spec)
+    for path in sorted(set(now) | set(hashes)):
+        if now.get(path) != hashes.get(path):
+            raise InstanceError(path, "content", "changed while the evaluation ran (its rows would not record what "
+                                "produced them): run it again")
+
+
+def method_part(label: str, spec: str, hashes: dict[str, str] | None = None) -> Part:
     """A method's fingerprint: its label (the spec with its options, as given) and the content of
-    every file the spec names (a policy file, a plan, a checkpoint)."""
-    files = {}
-    for path in _file_parts(spec):
-        files[Path(path).name] = "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    every file the spec names (a policy file, a plan, a checkpoint; `hashes` when already read)."""
+    files = {Path(path).name: h for path, h in (file_hashes(spec) if hashes is None else hashes).items()}
     what = f"method {label!r}" + "".join(f", {n} {h[:19]}…" for n, h in files.items())
     return Part(_sha({"label": label, "files": sorted(files.items())}), what)
 
@@ -366,6 +379,7 @@ def _run_chunk(ctx: dict, chunk: list[tuple]) -> dict:
             src = ctx["sources"][key]
             if last != (key, seed):
                 inst, last = src.make(seed), (key, seed)
+            check_unchanged(spec, ctx["files"][label])
             rows.append(run_unit(src, seed, label, spec, ctx["seed"], ctx["deterministic"], inst))
     except InstanceError as exc:
         return {"rows": rows, "error": ("instance", (exc.file, exc.field, exc.reason), unit, "")}
@@ -557,8 +571,9 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
     srcs = resolve_sources(source, network, mode)
     meths = resolve_methods(methods)
     labels = [lbl for lbl, _ in meths]
-    prov = Provenance(int(seed), bool(deterministic), package_version(),
-                      {s.name: source_part(s) for s in srcs}, {lbl: method_part(lbl, spec) for lbl, spec in meths})
+    hashes = {lbl: file_hashes(spec) for lbl, spec in meths}  # checked again before every unit
+    prov = Provenance(int(seed), bool(deterministic), package_version(), {s.name: source_part(s) for s in srcs},
+                      {lbl: method_part(lbl, spec, hashes[lbl]) for lbl, spec in meths})
     old = None
     if output is not None and Path(output).exists():
         old, old_meta = read_results(output)
@@ -591,7 +606,8 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
             state["flushed"], state["t"] = len(new_rows), time.monotonic()
 
     if units:
-        ctx = {"sources": {s.name: s for s in srcs}, "seed": seed, "deterministic": bool(deterministic)}
+        ctx = {"sources": {s.name: s for s in srcs}, "seed": seed, "deterministic": bool(deterministic),
+               "files": hashes}
         parallel = workers > 1 or backend == "ray"
         size = chunk_size or (max(1, min(16, len(units) // (workers * 8))) if parallel else 1)
         chunks = [units[i:i + size] for i in range(0, len(units), size)]

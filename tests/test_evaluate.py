@@ -418,3 +418,24 @@ def test_report_unknown_reference_is_exit_2(tmp_path, baseline, capsys):
 def test_california_setting_runs():
     df = evaluate("2T3S", "heuristic", scenarios=2, network=str(CALIFORNIA), progress=False)
     assert len(df) == 2 and df["deliveries"].max() <= 6
+
+
+def test_a_policy_file_changed_during_the_run_is_refused_and_the_rows_before_kept(tmp_path):
+    """A policy is loaded per scenario: a file replaced mid-run would give rows that claim the old
+    file's fingerprint. The change is refused, naming the file; the rows already done are kept."""
+    from etruck_opt.errors import InstanceError
+
+    pol = tmp_path / "mut.py"
+    pol.write_text(
+        "from pathlib import Path\n"
+        "class Mut:\n"
+        "    def reset(self, sim, seed):\n"
+        "        Path(__file__).write_text(Path(__file__).read_text() + '#\\n')\n"
+        "    def act(self, decision):\n"
+        "        return decision.actions[0]\n")
+    out = tmp_path / "r.parquet"
+    with pytest.raises(InstanceError) as err:
+        evaluate("2T2S", [f"{pol}:Mut"], scenarios=3, seed=0, output=out, progress=False)
+    assert err.value.file == str(pol) and err.value.field == "content"
+    rows, _ = read_results(out)
+    assert len(rows) == 1  # the first scenario ran with the file as fingerprinted
