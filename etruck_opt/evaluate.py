@@ -21,7 +21,9 @@ content of the files it names, the scenario seed, the run seed, noise on/off, th
 version), and the file's metadata says what each part was. A resume skips only rows whose
 fingerprint matches; an output whose rows were made otherwise (another --seed, an edited
 instance file, a parquet etruck did not write, …) is refused with an InstanceError naming what
-changed, before anything is computed or written: one file never mixes two runs.
+changed, before anything is computed or written: one file never mixes two runs. A policy is
+loaded per scenario, so a file it names that changes while the run goes on is refused there too
+(`check_unchanged`), with the rows done before it kept.
 Backends: in-process (`workers=1`), `processes` (a process pool) or `ray` (Ray tasks, on a local Ray
 or on the cluster at `ray_address`); all give the same rows up to the timing columns.
 """
