@@ -19,6 +19,7 @@ menu of GraphPPO checkpoints trained with them); per-method decision counts are 
 
     python benchmarks/policy_quality.py [--settings 10T3S,1T20S] [--scenarios 10] [--seed 50000000]
         [--policies SPEC,...] [--milp-time-limit 60] [--diagnose] [--network DIR] [--rows FILE.csv]
+        [--milp-rows FILE-SETTING.csv]
 """
 from __future__ import annotations
 
@@ -168,6 +169,21 @@ def short(spec: str) -> str:
     return spec
 
 
+def milp_rows(path: str, setting: str, milp: str, df: Any) -> Any:
+    """The MILP's rows of an earlier `--rows` CSV, for exactly the scenarios of `df` on the same
+    setting and network (so that policies are compared with the MILP without solving it again)."""
+    import pandas as pd
+
+    old = pd.read_csv(path)
+    mine = old[(old.method == milp) & (old.instance == df.instance.iloc[0])]
+    want = set(df.scenario.astype(int))
+    if set(mine.scenario.astype(int)) != want:
+        print(f"{path}: method: no {milp!r} rows of {setting} for exactly scenarios {min(want)}..{max(want)} "
+              "(give the --rows file of a run with the same settings)", file=sys.stderr)
+        raise SystemExit(2)
+    return mine
+
+
 def time_target(setting: str) -> float:
     """The total-time ratio target of a setting."""
     return TIME_TARGET.get(setting, FLEET_TARGET)
@@ -184,12 +200,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--network", default=str(CALIFORNIA))
     ap.add_argument("--diagnose", action="store_true")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--milp-rows", help="the MILP's rows from an earlier --rows CSV of the same setting, "
+                                        "seeds and --milp-time-limit, instead of solving again")
     ap.add_argument("--rows", help="CSV of every evaluation row (one per method and scenario), per setting: ROWS with "
                                    "the setting's name before the suffix")
     args = ap.parse_args(argv)
     if not Path(args.network).exists():
         print(f"network {args.network} not found", file=sys.stderr)
         return 2
+    import pandas as pd
+
     from etruck_opt.evaluate import evaluate
     from etruck_opt.scenarios import Setting, network_name
 
@@ -205,8 +225,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.diagnose:
             spec = f"{Path(__file__).resolve()}:ActionSetMilp:time_limit={args.milp_time_limit:g}"
             extra = [spec, f"{spec},need_charges=4"]
-        df = evaluate([name], [milp, *extra, *learned], scenarios=args.scenarios, seed=args.seed,
+        methods = [*extra, *learned] if args.milp_rows else [milp, *extra, *learned]
+        df = evaluate([name], methods, scenarios=args.scenarios, seed=args.seed,
                       network=args.network, workers=args.workers, progress=False)
+        if args.milp_rows:
+            df = pd.concat([milp_rows(args.milp_rows, name, milp, df), df], ignore_index=True)
         if args.rows:
             rows_path = Path(args.rows)
             from etruck_opt.util import atomic_write_text
