@@ -174,8 +174,12 @@ def milp_rows(path: str, setting: str, milp: str, df: Any) -> Any:
     setting and network (so that policies are compared with the MILP without solving it again)."""
     import pandas as pd
 
-    old = pd.read_csv(path)
-    mine = old[(old.method == milp) & (old.instance == df.instance.iloc[0])]
+    try:
+        old = pd.read_csv(path)
+        mine = old[(old.method == milp) & (old.instance == df.instance.iloc[0])]
+    except (OSError, ValueError, KeyError, AttributeError) as exc:
+        print(f"{path}: rows: not a --rows CSV of this benchmark ({type(exc).__name__})", file=sys.stderr)
+        raise SystemExit(2) from None
     want = set(df.scenario.astype(int))
     if set(mine.scenario.astype(int)) != want:
         print(f"{path}: method: no {milp!r} rows of {setting} for exactly scenarios {min(want)}..{max(want)} "
@@ -207,6 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not Path(args.network).exists():
         print(f"network {args.network} not found", file=sys.stderr)
+        return 2
+    if args.milp_rows and not Path(args.milp_rows).is_file():
+        print(f"{args.milp_rows}: --milp-rows: not a file", file=sys.stderr)
         return 2
     import pandas as pd
 

@@ -218,12 +218,26 @@ def file_hashes(spec: str) -> dict[str, str]:
     return {path: "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest() for path in _file_parts(spec)}
 
 
-def check_unchanged(spec: str, hashes: dict[str, str]) -> None:
+def file_stamps(paths: Sequence[str]) -> dict[str, tuple[int, int]]:
+    """(size, modification time in ns) of each file: what `check_unchanged` compares first."""
+    out = {}
+    for path in paths:
+        st = os.stat(path)
+        out[path] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+def check_unchanged(spec: str, hashes: dict[str, str], stamps: dict[str, tuple[int, int]]) -> None:
     """Refuse a method whose files changed since the evaluation started: its policy is loaded per
-    scenario, so its rows would not record what produced them."""
-    now = file_hashes(spec)
-    for path in sorted(set(now) | set(hashes)):
-        if now.get(path) != hashes.get(path):
+    scenario, so its rows would not record what produced them. A file whose size and modification
+    time are those it had at the start is taken as unchanged; another is hashed again."""
+    paths = _file_parts(spec)
+    now = file_stamps(paths)
+    if now == stamps and set(paths) == set(hashes):
+        return
+    again = file_hashes(spec)
+    for path in sorted(set(again) | set(hashes)):
+        if again.get(path) != hashes.get(path):
             raise InstanceError(path, "content", "changed while the evaluation ran (its rows would not record what "
                                 "produced them): run it again")
 
@@ -381,7 +395,7 @@ def _run_chunk(ctx: dict, chunk: list[tuple]) -> dict:
             src = ctx["sources"][key]
             if last != (key, seed):
                 inst, last = src.make(seed), (key, seed)
-            check_unchanged(spec, ctx["files"][label])
+            check_unchanged(spec, *ctx["files"][label])
             rows.append(run_unit(src, seed, label, spec, ctx["seed"], ctx["deterministic"], inst))
     except InstanceError as exc:
         return {"rows": rows, "error": ("instance", (exc.file, exc.field, exc.reason), unit, "")}
@@ -573,7 +587,8 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
     srcs = resolve_sources(source, network, mode)
     meths = resolve_methods(methods)
     labels = [lbl for lbl, _ in meths]
-    hashes = {lbl: file_hashes(spec) for lbl, spec in meths}  # checked again before every unit
+    stamps = {lbl: file_stamps(_file_parts(spec)) for lbl, spec in meths}  # checked before every unit
+    hashes = {lbl: file_hashes(spec) for lbl, spec in meths}
     prov = Provenance(int(seed), bool(deterministic), package_version(), {s.name: source_part(s) for s in srcs},
                       {lbl: method_part(lbl, spec, hashes[lbl]) for lbl, spec in meths})
     old = None
@@ -609,7 +624,7 @@ def evaluate(source: Any, methods: str | Sequence[str], scenarios: int = 200, se
 
     if units:
         ctx = {"sources": {s.name: s for s in srcs}, "seed": seed, "deterministic": bool(deterministic),
-               "files": hashes}
+               "files": {lbl: (hashes[lbl], stamps[lbl]) for lbl in hashes}}
         parallel = workers > 1 or backend == "ray"
         size = chunk_size or (max(1, min(16, len(units) // (workers * 8))) if parallel else 1)
         chunks = [units[i:i + size] for i in range(0, len(units), size)]
