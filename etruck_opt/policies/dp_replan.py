@@ -130,7 +130,8 @@ class DPReplan:
         meant = self._target.get(i)
         if meant is not None and meant[0] == k and meant[1] > b:
             goals.append(min(cap, meant[1]))
-        kept = [v for v in self._last.get(i, ()) if v in set(seq)]
+        todo = set(seq)
+        kept = [v for v in self._last.get(i, ()) if v in todo]
         orders = [seq] + ([kept] if len(kept) == len(seq) and kept != seq and tuple(kept) in costs else [])
         best = (INF, 0.0, seq)
         for goal in goals:
